@@ -1,0 +1,552 @@
+//! Subdivision of the screen cube, front to back, depth first (brief §4).
+//!
+//! A node is a square of `size` pixels times a depth range [z0, z1) on a grid of 2^depth_bits
+//! levels. Above pixel level the node is an octree box; at one pixel wide it becomes the
+//! pixel-centre ray (x and y terms dropped), so the image is point-sampled at pixel centres
+//! like the ground truth, and only depth keeps halving. Objects fully inside a node are
+//! carried without further tests; a node with nothing crossing splits in x and y only, down to
+//! pixels, and becomes one uniform segment per pixel however long it is.
+
+use crate::local::LocalQuadric;
+use glam::{DMat4, DVec3};
+use serde::{Deserialize, Serialize};
+use vv_scene::quadric::r_cubed;
+use vv_scene::{Frame, Scene};
+
+/// How the w⁴ factor of a perturbation term is handled in screen space (brief §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum WMode {
+    /// Bound w over each node: exact and conservative.
+    #[default]
+    Exact,
+    /// One w per perturbation, at its centre: cheaper in hardware, an approximation.
+    Centre,
+}
+
+/// Algorithm parameters of the golden model (the architecture config supplies them later).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoldenConfig {
+    /// Screen depth is subdivided down to 2^depth_bits levels.
+    pub depth_bits: u32,
+    /// A pixel whose transparency falls below ε is done.
+    pub epsilon: f64,
+    /// ε early termination (off: only opaque hits end a pixel).
+    pub early_termination: bool,
+    /// Emit one segment for a node that no surface crosses (off: subdivide to the finest level).
+    pub uniform_segments: bool,
+    /// Added to the level of detail of every texture read.
+    pub lod_bias: f64,
+    pub w_mode: WMode,
+}
+
+impl Default for GoldenConfig {
+    fn default() -> Self {
+        GoldenConfig {
+            depth_bits: 12,
+            epsilon: 1.0 / 256.0,
+            early_termination: true,
+            uniform_segments: true,
+            lod_bias: 0.0,
+            w_mode: WMode::Exact,
+        }
+    }
+}
+
+/// Work the golden model did. Every count is a plain number of events.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Counters {
+    /// Nodes taken off the stack (including those then culled).
+    pub nodes_visited: u64,
+    /// Node×object interval tests: one evaluation of F's range over a node.
+    pub tests: u64,
+    /// Quadric bounds computed (a free form with k perturbations costs k + 1 per test).
+    pub quadric_bounds: u64,
+    /// Node×object pairs dropped because the object is outside the node.
+    pub objects_dropped: u64,
+    /// Nodes culled because every object was outside them.
+    pub culled_by_test: u64,
+    /// Nodes culled because all their pixels were done (ε feedback or opaque hits).
+    pub culled_by_done: u64,
+    /// Segments for nodes no surface crosses (any length).
+    pub uniform_segments: u64,
+    /// Segments at the finest depth level where a translucent surface crosses.
+    pub leaf_segments: u64,
+    /// Opaque surface hits.
+    pub hits: u64,
+    /// Pixels ended by ε (transparency below ε without an opaque hit).
+    pub early_terminated_pixels: u64,
+}
+
+pub struct Render {
+    pub image: Frame,
+    pub counters: Counters,
+}
+
+struct ScreenObject {
+    /// Screen-space base quadric and perturbation quadrics.
+    quadrics: Vec<DMat4>,
+    amplitudes: Vec<f64>,
+    /// w⁴ at each perturbation's centre (for `WMode::Centre`).
+    w4_centre: Vec<f64>,
+}
+
+#[derive(Clone)]
+struct Entry {
+    id: usize,
+    inside: bool,
+    /// Base then perturbations, in the node's local coordinates (empty when inside).
+    q: Vec<LocalQuadric>,
+}
+
+struct Node {
+    x0: u32,
+    y0: u32,
+    size: u32,
+    z0: u64,
+    z1: u64,
+    objs: Vec<Entry>,
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Class {
+    Outside,
+    Inside,
+    Crossing,
+}
+
+/// Done counts per quadtree square, so a node whose pixels are all done is culled at once.
+struct DoneTree {
+    side: u32,
+    counts: Vec<Vec<u32>>,
+    caps: Vec<Vec<u32>>,
+}
+
+impl DoneTree {
+    fn new(levels: u32, w: u32, h: u32) -> DoneTree {
+        let side = 1u32 << levels;
+        let mut counts = Vec::new();
+        let mut caps = Vec::new();
+        for l in 0..=levels {
+            let n = (side >> l) as usize;
+            let mut cap = vec![0u32; n * n];
+            for y in 0..h {
+                for x in 0..w {
+                    cap[(y >> l) as usize * n + (x >> l) as usize] += 1;
+                }
+            }
+            counts.push(vec![0; n * n]);
+            caps.push(cap);
+        }
+        DoneTree { side, counts, caps }
+    }
+
+    fn mark(&mut self, x: u32, y: u32) {
+        for (l, c) in self.counts.iter_mut().enumerate() {
+            let n = (self.side >> l) as usize;
+            c[(y >> l) as usize * n + (x >> l) as usize] += 1;
+        }
+    }
+
+    fn all_done(&self, x0: u32, y0: u32, size: u32) -> bool {
+        let l = size.trailing_zeros() as usize;
+        let n = (self.side >> l) as usize;
+        let i = (y0 >> l) as usize * n + (x0 >> l) as usize;
+        self.caps[l][i] > 0 && self.counts[l][i] == self.caps[l][i]
+    }
+}
+
+struct Golden<'a> {
+    scene: &'a Scene,
+    cfg: GoldenConfig,
+    objects: Vec<ScreenObject>,
+    opaque: Vec<bool>,
+    g: glam::DVec4,
+    zscale: f64,
+    width: u32,
+    height: u32,
+    t: Vec<f64>,
+    c: Vec<DVec3>,
+    done: Vec<bool>,
+    tree: DoneTree,
+    n: Counters,
+}
+
+/// Renders `scene` with the golden model.
+pub fn render(scene: &Scene, cfg: &GoldenConfig) -> Render {
+    let cam = &scene.camera;
+    let (w, h) = (cam.width, cam.height);
+    let levels = 32 - (w.max(h) - 1).leading_zeros();
+    let side = 1u32 << levels;
+    let objects = scene
+        .objects
+        .iter()
+        .map(|o| {
+            let mut quadrics = vec![o.form.base.transformed_by_inverse(&cam.c_inv).m];
+            let mut amplitudes = Vec::new();
+            let mut w4_centre = Vec::new();
+            for p in &o.form.perturbations {
+                quadrics.push(p.q.transformed_by_inverse(&cam.c_inv).m);
+                amplitudes.push(p.amplitude);
+                w4_centre.push(cam.world_to_screen(p.centre).1.powi(4));
+            }
+            ScreenObject {
+                quadrics,
+                amplitudes,
+                w4_centre,
+            }
+        })
+        .collect::<Vec<_>>();
+    let n = (w * h) as usize;
+    let mut g = Golden {
+        scene,
+        cfg: *cfg,
+        opaque: scene
+            .objects
+            .iter()
+            .map(|o| o.material.is_opaque())
+            .collect(),
+        objects,
+        g: cam.w_row(),
+        zscale: 1.0 / (1u64 << cfg.depth_bits) as f64,
+        width: w,
+        height: h,
+        t: vec![1.0; n],
+        c: vec![DVec3::ZERO; n],
+        done: vec![false; n],
+        tree: DoneTree::new(levels, w, h),
+        n: Counters::default(),
+    };
+    let root = g.root(side);
+    g.visit(root);
+    let mut image = Frame::new(w, h);
+    for i in 0..n {
+        let c = g.c[i] + scene.background * g.t[i];
+        image.rgb[i] = c.to_array();
+    }
+    Render {
+        image,
+        counters: g.n,
+    }
+}
+
+impl Golden<'_> {
+    fn root(&self, side: u32) -> Node {
+        let zmax = 1u64 << self.cfg.depth_bits;
+        let half = side as f64 / 2.0;
+        let (c, h) = (DVec3::new(half, half, 0.5), DVec3::new(half, half, 0.5));
+        let objs = self
+            .objects
+            .iter()
+            .enumerate()
+            .map(|(id, o)| Entry {
+                id,
+                inside: false,
+                q: o.quadrics
+                    .iter()
+                    .map(|m| {
+                        let l = LocalQuadric::from_screen(m, c, h);
+                        if side == 1 {
+                            l.centre_ray()
+                        } else {
+                            l
+                        }
+                    })
+                    .collect(),
+            })
+            .collect();
+        Node {
+            x0: 0,
+            y0: 0,
+            size: side,
+            z0: 0,
+            z1: zmax,
+            objs,
+        }
+    }
+
+    /// Range of w⁴ over the node (w = 1/g(p), g affine).
+    fn w4_range(&self, node: &Node) -> (f64, f64) {
+        let (c, h) = self.geometry(node);
+        let g = self.g;
+        let gc = g.x * c.x + g.y * c.y + g.z * c.z + g.w;
+        let spread = g.x.abs() * h.x + g.y.abs() * h.y + g.z.abs() * h.z;
+        let (gmin, gmax) = (gc - spread, gc + spread);
+        if gmin <= 0.0 {
+            return (0.0, f64::INFINITY);
+        }
+        ((1.0 / gmax).powi(4), (1.0 / gmin).powi(4))
+    }
+
+    /// Centre and half-extents of a node in screen space (half-extent 0 in x, y on the ray).
+    fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
+        let s = node.size as f64 / 2.0;
+        let cz = (node.z0 + node.z1) as f64 / 2.0 * self.zscale;
+        let hz = (node.z1 - node.z0) as f64 / 2.0 * self.zscale;
+        let hxy = if node.size == 1 { 0.0 } else { s };
+        (
+            DVec3::new(node.x0 as f64 + s, node.y0 as f64 + s, cz),
+            DVec3::new(hxy, hxy, hz),
+        )
+    }
+
+    fn classify(&mut self, e: &Entry, w4: (f64, f64)) -> Class {
+        let o = &self.objects[e.id];
+        self.n.tests += 1;
+        self.n.quadric_bounds += e.q.len() as u64;
+        let (mut lo, mut hi) = e.q[0].bounds();
+        for (i, &amp) in o.amplitudes.iter().enumerate() {
+            let (l, h) = e.q[i + 1].bounds();
+            let (rl, rh) = (r_cubed(l), r_cubed(h));
+            let (wl, wh) = match self.cfg.w_mode {
+                WMode::Exact => w4,
+                WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
+            };
+            if amp >= 0.0 {
+                lo += amp * wl * rl;
+                hi += amp * wh * rh;
+            } else {
+                lo += amp * wh * rh;
+                hi += amp * wl * rl;
+            }
+        }
+        if lo.is_nan() || hi.is_nan() {
+            return Class::Crossing;
+        }
+        if hi < 0.0 {
+            Class::Outside
+        } else if lo >= 0.0 {
+            Class::Inside
+        } else {
+            Class::Crossing
+        }
+    }
+
+    /// F at the node's centre (for the inside-weighting of leaf segments).
+    fn centre_value(&self, e: &Entry, node: &Node) -> f64 {
+        let o = &self.objects[e.id];
+        let (c, _) = self.geometry(node);
+        let g = self.g;
+        let w4c = (1.0 / (g.x * c.x + g.y * c.y + g.z * c.z + g.w)).powi(4);
+        let mut f = e.q[0].c;
+        for (i, &amp) in o.amplitudes.iter().enumerate() {
+            let w4 = match self.cfg.w_mode {
+                WMode::Exact => w4c,
+                WMode::Centre => o.w4_centre[i],
+            };
+            f += amp * w4 * r_cubed(e.q[i + 1].c);
+        }
+        f
+    }
+
+    fn pixel(&self, node: &Node) -> usize {
+        (node.y0 * self.width + node.x0) as usize
+    }
+
+    fn visit(&mut self, mut node: Node) {
+        self.n.nodes_visited += 1;
+        if self.tree.all_done(node.x0, node.y0, node.size) {
+            self.n.culled_by_done += 1;
+            return;
+        }
+        let had_objects = !node.objs.is_empty();
+        let w4 = if self.cfg.w_mode == WMode::Exact {
+            self.w4_range(&node)
+        } else {
+            (1.0, 1.0)
+        };
+        let mut crossing = false;
+        let mut kept = Vec::with_capacity(node.objs.len());
+        for mut e in std::mem::take(&mut node.objs) {
+            if !e.inside {
+                match self.classify(&e, w4) {
+                    Class::Outside => {
+                        self.n.objects_dropped += 1;
+                        continue;
+                    }
+                    Class::Inside => {
+                        e.inside = true;
+                        e.q.clear();
+                    }
+                    Class::Crossing => crossing = true,
+                }
+            }
+            kept.push(e);
+        }
+        node.objs = kept;
+        if node.objs.is_empty() {
+            if had_objects {
+                self.n.culled_by_test += 1;
+            }
+            return;
+        }
+        let pixel = node.size == 1;
+        let finest = node.z1 - node.z0 == 1;
+        let translucent_inside = node.objs.iter().any(|e| e.inside && !self.opaque[e.id]);
+        let must_split_z = crossing || (!self.cfg.uniform_segments && translucent_inside);
+        if pixel && (finest || !must_split_z) {
+            self.leaf(&node, crossing);
+            return;
+        }
+        // Children: (scale, offset) per axis; front z half first, then raster order in xy.
+        let zs: &[f64] = if must_split_z && !finest {
+            &[-0.5, 0.5]
+        } else {
+            &[0.0]
+        };
+        let xys: &[f64] = if pixel { &[0.0] } else { &[-0.5, 0.5] };
+        let half_size = if pixel { 1 } else { node.size / 2 };
+        for &sz in zs {
+            for &sy in xys {
+                for &sx in xys {
+                    let x0 = node.x0 + if sx > 0.0 { half_size } else { 0 };
+                    let y0 = node.y0 + if sy > 0.0 { half_size } else { 0 };
+                    if x0 >= self.width || y0 >= self.height {
+                        continue;
+                    }
+                    let (z0, z1) = match sz {
+                        s if s < 0.0 => (node.z0, (node.z0 + node.z1) / 2),
+                        s if s > 0.0 => ((node.z0 + node.z1) / 2, node.z1),
+                        _ => (node.z0, node.z1),
+                    };
+                    let scale = [
+                        if pixel { 1.0 } else { 0.5 },
+                        if pixel { 1.0 } else { 0.5 },
+                        if sz != 0.0 { 0.5 } else { 1.0 },
+                    ];
+                    let to_ray = !pixel && half_size == 1;
+                    let objs = node
+                        .objs
+                        .iter()
+                        .map(|e| Entry {
+                            id: e.id,
+                            inside: e.inside,
+                            q: e.q
+                                .iter()
+                                .map(|q| {
+                                    let c = q.child(scale, [sx, sy, sz]);
+                                    if to_ray {
+                                        c.centre_ray()
+                                    } else {
+                                        c
+                                    }
+                                })
+                                .collect(),
+                        })
+                        .collect();
+                    self.visit(Node {
+                        x0,
+                        y0,
+                        size: half_size,
+                        z0,
+                        z1,
+                        objs,
+                    });
+                }
+            }
+        }
+    }
+
+    /// A pixel-level node that is either uniform or at the finest depth level.
+    fn leaf(&mut self, node: &Node, crossing: bool) {
+        let mut hit: Option<(usize, u64)> = None;
+        // An opaque object the node is inside hides everything from z0 on.
+        if let Some(e) = node.objs.iter().find(|e| e.inside && self.opaque[e.id]) {
+            hit = Some((e.id, node.z0 * 2));
+        } else if crossing {
+            let cands: Vec<&Entry> = node
+                .objs
+                .iter()
+                .filter(|e| !e.inside && self.opaque[e.id])
+                .collect();
+            if let Some(e) = cands
+                .iter()
+                .find(|e| self.centre_value(e, node) >= 0.0)
+                .or(cands.first())
+            {
+                hit = Some((e.id, node.z0 + node.z1));
+            }
+        }
+        // Translucent media present in front of the hit (or over the whole node).
+        let media: Vec<usize> = node
+            .objs
+            .iter()
+            .filter(|e| !self.opaque[e.id] && (e.inside || self.centre_value(e, node) >= 0.0))
+            .map(|e| e.id)
+            .collect();
+        // Depths in half-steps of the grid so the node centre is exact.
+        let z_end2 = hit.map_or(node.z1 * 2, |(_, z2)| z2);
+        if !media.is_empty() && z_end2 > node.z0 * 2 {
+            let uniform = !crossing && node.z1 - node.z0 > 1;
+            if uniform {
+                self.n.uniform_segments += 1;
+            } else {
+                self.n.leaf_segments += 1;
+            }
+            self.segment(
+                node,
+                node.z0 as f64 * self.zscale,
+                z_end2 as f64 / 2.0 * self.zscale,
+                &media,
+            );
+        }
+        if let Some((id, z2)) = hit {
+            self.hit(node, id, z2 as f64 / 2.0 * self.zscale);
+        }
+    }
+
+    fn segment(&mut self, node: &Node, z0: f64, z1: f64, media: &[usize]) {
+        let i = self.pixel(node);
+        if self.done[i] {
+            return;
+        }
+        let cam = &self.scene.camera;
+        let (sx, sy) = (node.x0 as f64 + 0.5, node.y0 as f64 + 0.5);
+        let len = cam.segment_length(sx, sy, z0, z1);
+        let mid = (cam.screen_to_world(DVec3::new(sx, sy, z0))
+            + cam.screen_to_world(DVec3::new(sx, sy, z1)))
+            / 2.0;
+        let (mut sigma, mut col) = (0.0, DVec3::ZERO);
+        for &id in media {
+            let m = &self.scene.objects[id].material;
+            let lod = self.scene.lod(m, len, self.cfg.lod_bias);
+            let (s, c) = self.scene.medium(m, mid, lod);
+            sigma += s;
+            col += c * s;
+        }
+        if sigma <= 0.0 {
+            return;
+        }
+        let p = 1.0 - (-sigma * len).exp();
+        self.c[i] += col / sigma * (p * self.t[i]);
+        self.t[i] *= 1.0 - p;
+        if self.cfg.early_termination && self.t[i] < self.cfg.epsilon {
+            self.n.early_terminated_pixels += 1;
+            self.finish(node);
+        }
+    }
+
+    fn hit(&mut self, node: &Node, id: usize, sz: f64) {
+        let i = self.pixel(node);
+        if self.done[i] {
+            return;
+        }
+        self.n.hits += 1;
+        let cam = &self.scene.camera;
+        let x = cam.screen_to_world(DVec3::new(node.x0 as f64 + 0.5, node.y0 as f64 + 0.5, sz));
+        let o = &self.scene.objects[id];
+        let n = o.form.normal(x).unwrap_or(-cam.forward);
+        let colour = self.scene.shade(&o.material, x, n);
+        self.c[i] += colour * self.t[i];
+        self.t[i] = 0.0;
+        self.finish(node);
+    }
+
+    fn finish(&mut self, node: &Node) {
+        let i = self.pixel(node);
+        if !self.done[i] {
+            self.done[i] = true;
+            self.tree.mark(node.x0, node.y0);
+        }
+    }
+}

@@ -1,0 +1,54 @@
+//! A rendered picture: linear RGB per pixel, row 0 at the top, and its 8-bit quantisation.
+
+use std::path::Path;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    /// Row-major, row 0 at the top.
+    pub rgb: Vec<[f64; 3]>,
+}
+
+impl Frame {
+    pub fn new(width: u32, height: u32) -> Frame {
+        Frame {
+            width,
+            height,
+            rgb: vec![[0.0; 3]; width as usize * height as usize],
+        }
+    }
+
+    /// 8-bit value of a linear component: round(clamp(v, 0, 1) · 255).
+    pub fn quantise(v: f64) -> u8 {
+        (v.clamp(0.0, 1.0) * 255.0).round() as u8
+    }
+
+    /// The 8-bit RGB bytes, row-major.
+    pub fn to_rgb8(&self) -> Vec<u8> {
+        self.rgb
+            .iter()
+            .flat_map(|p| p.map(Frame::quantise))
+            .collect()
+    }
+
+    /// Writes an 8-bit PNG atomically (a temporary file in the same folder, then a rename).
+    pub fn write_png(&self, path: &Path) -> Result<(), String> {
+        let img = image::RgbImage::from_raw(self.width, self.height, self.to_rgb8())
+            .ok_or_else(|| "frame size does not match its data".to_string())?;
+        let tmp = tmp_path(path);
+        img.save_with_format(&tmp, image::ImageFormat::Png)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+}
+
+/// A sibling of `path` for atomic writes.
+pub fn tmp_path(path: &Path) -> std::path::PathBuf {
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
+}

@@ -1,0 +1,274 @@
+//! The scene model of vvsim: what a scene file says (`def`), how it is checked (`validate`),
+//! and what it resolves to: a camera with its projective transform, free forms in world space,
+//! textures with MIP pyramids, lights, and the material semantics (Phong colour of a surface
+//! point, density and colour of a medium) that every renderer shares.
+//!
+//! Everything here is the *definition* of the picture. How a picture is computed (subdivision,
+//! ray marching, accumulation) lives in the renderers, which share none of that code.
+
+pub mod camera;
+pub mod def;
+pub mod frame;
+pub mod locate;
+pub mod quadric;
+pub mod texture;
+mod validate;
+
+pub use camera::Camera;
+pub use def::*;
+pub use frame::Frame;
+pub use locate::Seg;
+pub use quadric::{FreeForm, Perturbation, Quadric};
+pub use texture::Texture;
+
+use glam::DVec3;
+use std::path::{Path, PathBuf};
+
+/// Largest accepted image side, pixels.
+pub const MAX_RESOLUTION: u32 = 8192;
+/// Most objects in one scene (an object mask is a 64-bit word in hardware).
+pub const MAX_OBJECTS: usize = 64;
+/// Most perturbations on one free form.
+pub const MAX_PERTURBATIONS: usize = 16;
+/// Most texels along one texture axis.
+pub const MAX_TEXTURE_SIDE: u32 = 1024;
+/// Most texels in one texture's level 0.
+pub const MAX_TEXELS: u64 = 1 << 24;
+
+/// A scene file that cannot be used, with where and why. Displays as one line:
+/// `file:line:col: field: message`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}: {msg}")]
+    Io { file: String, msg: String },
+    #[error("{file}:{line}:{col}: {msg}")]
+    Parse {
+        file: String,
+        line: usize,
+        col: usize,
+        msg: String,
+    },
+    #[error("{file}:{line}:{col}: field `{field}`: {msg}")]
+    Invalid {
+        file: String,
+        line: usize,
+        col: usize,
+        field: String,
+        msg: String,
+    },
+}
+
+/// A validation failure before it is located in the source text.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    pub path: Vec<Seg>,
+    pub msg: String,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Light {
+    /// Unit vector from the surface towards the light.
+    Directional {
+        to_light: DVec3,
+        color: DVec3,
+    },
+    Point {
+        position: DVec3,
+        color: DVec3,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Material {
+    Opaque {
+        color: DVec3,
+        ambient: f64,
+        diffuse: f64,
+        specular: f64,
+        shininess: f64,
+    },
+    Translucent {
+        color: DVec3,
+        density: f64,
+        texture: Option<usize>,
+        opacity: OpacityFrom,
+    },
+}
+
+impl Material {
+    pub fn is_opaque(&self) -> bool {
+        matches!(self, Material::Opaque { .. })
+    }
+}
+
+/// A free form with its material, in world space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Object {
+    pub name: String,
+    pub form: FreeForm,
+    pub material: Material,
+}
+
+/// A resolved, validated scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    pub def: SceneDef,
+    pub camera: Camera,
+    pub background: DVec3,
+    pub lights: Vec<Light>,
+    pub objects: Vec<Object>,
+    pub textures: Vec<Texture>,
+}
+
+impl Scene {
+    /// Reads, parses, validates and resolves a scene file.
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        let file = path.display().to_string();
+        let src = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            msg: e.to_string(),
+        })?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Scene::parse(&src, &file, &base, None)
+    }
+
+    /// Parses scene text. `file` names it in errors; image paths are relative to `base`.
+    /// `size` overrides the camera's width and height.
+    pub fn parse(
+        src: &str,
+        file: &str,
+        base: &Path,
+        size: Option<(u32, u32)>,
+    ) -> Result<Scene, SceneError> {
+        let mut def = parse_def(src, file)?;
+        if let Some((w, h)) = size {
+            def.camera.width = w;
+            def.camera.height = h;
+        }
+        Scene::from_def(def, base).map_err(|e| locate_error(src, file, e))
+    }
+
+    /// Validates and resolves a parsed scene.
+    pub fn from_def(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
+        validate::validate(&def)?;
+        validate::resolve(def, base)
+    }
+
+    /// Phong colour of an opaque surface point with outward unit normal `n` seen from `eye`.
+    /// Two-sided: a normal facing away from the viewer is flipped. Shadows are not modelled.
+    pub fn shade(&self, material: &Material, x: DVec3, n: DVec3) -> DVec3 {
+        let Material::Opaque {
+            color,
+            ambient,
+            diffuse,
+            specular,
+            shininess,
+        } = *material
+        else {
+            return DVec3::ZERO;
+        };
+        let v = (self.camera.eye - x).normalize_or_zero();
+        let n = if n.dot(v) < 0.0 { -n } else { n };
+        let mut c = color * ambient;
+        for light in &self.lights {
+            let (l, lc) = match *light {
+                Light::Directional { to_light, color } => (to_light, color),
+                Light::Point { position, color } => ((position - x).normalize_or_zero(), color),
+            };
+            let ndl = n.dot(l);
+            if ndl <= 0.0 {
+                continue;
+            }
+            c += color * lc * (diffuse * ndl);
+            let r = 2.0 * ndl * n - l;
+            let rv = r.dot(v).max(0.0);
+            if specular > 0.0 && rv > 0.0 {
+                c += lc * (specular * rv.powf(shininess));
+            }
+        }
+        c
+    }
+
+    /// Extinction per world unit and colour of a translucent object's medium at `x`, with the
+    /// texture (if any) read at level of detail `lod`: σ = density · opac(texel),
+    /// colour = material colour ∘ texel colour.
+    pub fn medium(&self, material: &Material, x: DVec3, lod: f64) -> (f64, DVec3) {
+        match *material {
+            Material::Translucent {
+                color,
+                density,
+                texture,
+                opacity,
+            } => match texture {
+                None => (density, color),
+                Some(t) => {
+                    let tex = self.textures[t].sample(x, lod);
+                    let mean = (tex[0] + tex[1] + tex[2]) / 3.0;
+                    let opac = match opacity {
+                        OpacityFrom::Proportional => mean,
+                        OpacityFrom::Inverse => 1.0 - mean,
+                    };
+                    (density * opac, color * DVec3::from(tex))
+                }
+            },
+            Material::Opaque { .. } => (0.0, DVec3::ZERO),
+        }
+    }
+
+    /// The level of detail at which `material`'s texture covers `extent` world units.
+    pub fn lod(&self, material: &Material, extent: f64, bias: f64) -> f64 {
+        match *material {
+            Material::Translucent {
+                texture: Some(t), ..
+            } => self.textures[t].lod(extent, bias),
+            _ => 0.0,
+        }
+    }
+
+    /// Finest level-0 texel size among the textures bound to translucent objects, if any.
+    pub fn finest_texel(&self) -> Option<f64> {
+        self.objects
+            .iter()
+            .filter_map(|o| match o.material {
+                Material::Translucent {
+                    texture: Some(t), ..
+                } => Some(self.textures[t].texel_world),
+                _ => None,
+            })
+            .min_by(f64::total_cmp)
+    }
+}
+
+/// Parses RON text into a [`SceneDef`], with RON's own position for syntax and type errors.
+pub fn parse_def(src: &str, file: &str) -> Result<SceneDef, SceneError> {
+    ron::Options::default()
+        .from_str::<SceneDef>(src)
+        .map_err(|e| SceneError::Parse {
+            file: file.to_string(),
+            line: e.position.line,
+            col: e.position.col,
+            msg: e.code.to_string(),
+        })
+}
+
+/// Turns a validation failure into an error that names file, line, column and field.
+pub fn locate_error(src: &str, file: &str, e: Invalid) -> SceneError {
+    let (line, col) = locate::locate(src, &e.path).unwrap_or((1, 1));
+    SceneError::Invalid {
+        file: file.to_string(),
+        line,
+        col,
+        field: locate::path_string(&e.path),
+        msg: e.msg,
+    }
+}
+
+/// Resolves a texture image path against the scene file's folder.
+pub(crate) fn resolve_path(base: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}

@@ -1,0 +1,467 @@
+//! Checks a parsed scene before anything uses it, and resolves it into world space.
+//! Every rejection carries the field path so the caller can point at the line.
+
+use crate::def::*;
+use crate::quadric::{transform_matrix, FreeForm, Perturbation, Quadric};
+use crate::texture::{noise_level, Level, Texture};
+use crate::{
+    Camera, Invalid, Light, Material, Object, Scene, Seg, MAX_OBJECTS, MAX_PERTURBATIONS,
+    MAX_RESOLUTION, MAX_TEXELS, MAX_TEXTURE_SIDE,
+};
+use glam::DVec3;
+use std::path::Path;
+
+struct Ctx {
+    path: Vec<Seg>,
+}
+
+impl Ctx {
+    fn at<T>(
+        &mut self,
+        f: &str,
+        body: impl FnOnce(&mut Ctx) -> Result<T, Invalid>,
+    ) -> Result<T, Invalid> {
+        self.path.push(Seg::Field(f.to_string()));
+        let r = body(self);
+        self.path.pop();
+        r
+    }
+    fn idx<T>(
+        &mut self,
+        i: usize,
+        body: impl FnOnce(&mut Ctx) -> Result<T, Invalid>,
+    ) -> Result<T, Invalid> {
+        self.path.push(Seg::Index(i));
+        let r = body(self);
+        self.path.pop();
+        r
+    }
+    fn fail_at<T>(&self, f: &str, msg: impl Into<String>) -> Result<T, Invalid> {
+        let mut path = self.path.clone();
+        path.push(Seg::Field(f.to_string()));
+        Err(Invalid {
+            path,
+            msg: msg.into(),
+        })
+    }
+}
+
+fn finite(c: &Ctx, f: &str, v: &[f64]) -> Result<(), Invalid> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        c.fail_at(f, "must be finite (no NaN or infinity)")
+    }
+}
+
+fn positive(c: &Ctx, f: &str, v: f64) -> Result<(), Invalid> {
+    finite(c, f, &[v])?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        c.fail_at(f, format!("must be > 0, got {v}"))
+    }
+}
+
+fn colour(c: &Ctx, f: &str, v: &[f64; 3]) -> Result<(), Invalid> {
+    finite(c, f, v)?;
+    if v.iter().all(|&x| x >= 0.0) {
+        Ok(())
+    } else {
+        c.fail_at(f, "colour components must be ≥ 0")
+    }
+}
+
+fn nonneg(c: &Ctx, f: &str, v: f64) -> Result<(), Invalid> {
+    finite(c, f, &[v])?;
+    if v >= 0.0 {
+        Ok(())
+    } else {
+        c.fail_at(f, format!("must be ≥ 0, got {v}"))
+    }
+}
+
+fn transform(c: &mut Ctx, t: &TransformDef) -> Result<(), Invalid> {
+    c.at("transform", |c| {
+        finite(c, "translate", &t.translate)?;
+        finite(c, "rotate_deg", &t.rotate_deg)?;
+        finite(c, "scale", &t.scale)?;
+        if t.scale.iter().any(|&s| s <= 0.0) {
+            return c.fail_at("scale", "scale factors must be > 0");
+        }
+        Ok(())
+    })
+}
+
+fn shape(c: &mut Ctx, s: &ShapeDef) -> Result<(), Invalid> {
+    c.at("shape", |c| match s {
+        ShapeDef::Sphere { radius } => positive(c, "radius", *radius),
+        ShapeDef::Ellipsoid { radii } => radii.iter().try_for_each(|&r| positive(c, "radii", r)),
+        ShapeDef::Cylinder { radius } => positive(c, "radius", *radius),
+        ShapeDef::Cone { half_angle_deg } => {
+            positive(c, "half_angle_deg", *half_angle_deg)?;
+            if *half_angle_deg >= 90.0 {
+                return c.fail_at("half_angle_deg", "must be < 90");
+            }
+            Ok(())
+        }
+        ShapeDef::Paraboloid { focal_length } => positive(c, "focal_length", *focal_length),
+        ShapeDef::Plane { normal, offset } => {
+            finite(c, "normal", normal)?;
+            finite(c, "offset", &[*offset])?;
+            if DVec3::from(*normal).length() == 0.0 {
+                return c.fail_at("normal", "must not be the zero vector");
+            }
+            Ok(())
+        }
+        ShapeDef::Raw { coefficients } => {
+            finite(c, "coefficients", coefficients)?;
+            if coefficients.iter().all(|&k| k == 0.0) {
+                return c.fail_at("coefficients", "all coefficients are zero");
+            }
+            Ok(())
+        }
+    })
+}
+
+pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
+    let mut c = Ctx { path: Vec::new() };
+    let cam = &def.camera;
+    c.at("camera", |c| {
+        finite(c, "eye", &cam.eye)?;
+        finite(c, "target", &cam.target)?;
+        finite(c, "up", &cam.up)?;
+        finite(c, "fov_deg", &[cam.fov_deg])?;
+        if !(cam.fov_deg > 0.0 && cam.fov_deg < 180.0) {
+            return c.fail_at(
+                "fov_deg",
+                format!("must be in (0, 180), got {}", cam.fov_deg),
+            );
+        }
+        positive(c, "near", cam.near)?;
+        positive(c, "far", cam.far)?;
+        if cam.near >= cam.far {
+            return c.fail_at(
+                "far",
+                format!("far ({}) must be greater than near ({})", cam.far, cam.near),
+            );
+        }
+        for (f, v) in [("width", cam.width), ("height", cam.height)] {
+            if v == 0 || v > MAX_RESOLUTION {
+                return c.fail_at(f, format!("must be in 1..={MAX_RESOLUTION}, got {v}"));
+            }
+        }
+        if DVec3::from(cam.eye) == DVec3::from(cam.target) {
+            return c.fail_at("target", "target coincides with eye");
+        }
+        let fwd = DVec3::from(cam.target) - DVec3::from(cam.eye);
+        if fwd
+            .normalize()
+            .cross(DVec3::from(cam.up).normalize_or_zero())
+            .length()
+            < 1e-9
+        {
+            return c.fail_at("up", "up is zero or parallel to the view direction");
+        }
+        Ok(())
+    })?;
+    colour(&c, "background", &def.background)?;
+    c.at("lights", |c| {
+        for (i, l) in def.lights.iter().enumerate() {
+            c.idx(i, |c| match l {
+                LightDef::Directional { direction, color } => {
+                    finite(c, "direction", direction)?;
+                    if DVec3::from(*direction).length() == 0.0 {
+                        return c.fail_at("direction", "must not be the zero vector");
+                    }
+                    colour(c, "color", color)
+                }
+                LightDef::Point { position, color } => {
+                    finite(c, "position", position)?;
+                    colour(c, "color", color)
+                }
+            })?;
+        }
+        Ok(())
+    })?;
+    let mut names: Vec<&str> = Vec::new();
+    c.at("textures", |c| {
+        for (i, t) in def.textures.iter().enumerate() {
+            c.idx(i, |c| {
+                if names.contains(&t.name.as_str()) {
+                    return c.fail_at("name", format!("texture name `{}` is used twice", t.name));
+                }
+                names.push(&t.name);
+                transform(c, &t.transform)?;
+                c.at("source", |c| match &t.source {
+                    TextureSource::Noise {
+                        size,
+                        octaves,
+                        cells,
+                        ..
+                    } => {
+                        for &n in size {
+                            if n == 0 || n > MAX_TEXTURE_SIDE || !n.is_power_of_two() {
+                                return c.fail_at(
+                                    "size",
+                                    format!("each side must be a power of two in 1..={MAX_TEXTURE_SIDE}, got {n}"),
+                                );
+                            }
+                        }
+                        if size.iter().map(|&n| n as u64).product::<u64>() > MAX_TEXELS {
+                            return c.fail_at("size", format!("more than {MAX_TEXELS} texels"));
+                        }
+                        if *octaves == 0 || *octaves > 8 {
+                            return c.fail_at("octaves", "must be in 1..=8");
+                        }
+                        if *cells == 0 || !cells.is_power_of_two() {
+                            return c.fail_at("cells", "must be a power of two ≥ 1");
+                        }
+                        Ok(())
+                    }
+                    TextureSource::Images { files } => {
+                        if files.is_empty() || files.len() > MAX_TEXTURE_SIDE as usize {
+                            return c.fail_at("files", format!("need 1..={MAX_TEXTURE_SIDE} layer images"));
+                        }
+                        Ok(())
+                    }
+                })
+            })?;
+        }
+        Ok(())
+    })?;
+    if def.objects.len() > MAX_OBJECTS {
+        return c.fail_at(
+            "objects",
+            format!("at most {MAX_OBJECTS} objects, got {}", def.objects.len()),
+        );
+    }
+    c.at("objects", |c| {
+        for (i, o) in def.objects.iter().enumerate() {
+            c.idx(i, |c| {
+                shape(c, &o.shape)?;
+                transform(c, &o.transform)?;
+                if o.perturbations.len() > MAX_PERTURBATIONS {
+                    return c.fail_at(
+                        "perturbations",
+                        format!("at most {MAX_PERTURBATIONS} perturbations"),
+                    );
+                }
+                c.at("perturbations", |c| {
+                    for (k, p) in o.perturbations.iter().enumerate() {
+                        c.idx(k, |c| {
+                            shape(c, &p.shape)?;
+                            transform(c, &p.transform)?;
+                            finite(c, "amplitude", &[p.amplitude])
+                        })?;
+                    }
+                    Ok(())
+                })?;
+                c.at("material", |c| match &o.material {
+                    MaterialDef::Opaque {
+                        color,
+                        ambient,
+                        diffuse,
+                        specular,
+                        shininess,
+                    } => {
+                        colour(c, "color", color)?;
+                        nonneg(c, "ambient", *ambient)?;
+                        nonneg(c, "diffuse", *diffuse)?;
+                        nonneg(c, "specular", *specular)?;
+                        nonneg(c, "shininess", *shininess)
+                    }
+                    MaterialDef::Translucent {
+                        color,
+                        density,
+                        texture,
+                        ..
+                    } => {
+                        colour(c, "color", color)?;
+                        nonneg(c, "density", *density)?;
+                        if let Some(t) = texture {
+                            if !def.textures.iter().any(|d| &d.name == t) {
+                                return c.fail_at("texture", format!("no texture named `{t}`"));
+                            }
+                        }
+                        Ok(())
+                    }
+                })
+            })?;
+        }
+        Ok(())
+    })
+}
+
+fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid> {
+    let mut dims = None;
+    let mut texels = Vec::new();
+    for (i, f) in files.iter().enumerate() {
+        let path = crate::resolve_path(base, f);
+        let fail = |msg: String| {
+            let mut p = c.path.clone();
+            p.push(Seg::Field("files".into()));
+            p.push(Seg::Index(i));
+            Err(Invalid { path: p, msg })
+        };
+        let img = match image::open(&path) {
+            Ok(img) => img.to_rgb32f(),
+            Err(e) => return fail(format!("cannot read image {}: {e}", path.display())),
+        };
+        let (w, h) = img.dimensions();
+        if !w.is_power_of_two()
+            || !h.is_power_of_two()
+            || w > MAX_TEXTURE_SIDE
+            || h > MAX_TEXTURE_SIDE
+        {
+            return fail(format!(
+                "image is {w}×{h}; sides must be powers of two ≤ {MAX_TEXTURE_SIDE}"
+            ));
+        }
+        match dims {
+            None => dims = Some((w, h)),
+            Some(d) if d != (w, h) => {
+                return fail(format!(
+                    "image is {w}×{h} but the first layer is {}×{}",
+                    d.0, d.1
+                ))
+            }
+            _ => {}
+        }
+        // Row 0 of an image is its top: store it at the largest y so that +y is up.
+        for y in (0..h).rev() {
+            for x in 0..w {
+                let p = img.get_pixel(x, y).0;
+                texels.push(p);
+            }
+        }
+    }
+    let (w, h) = dims.unwrap_or((1, 1));
+    if !files.len().is_power_of_two() {
+        return c.fail_at("files", "the number of layers must be a power of two");
+    }
+    Ok(Level {
+        dims: [w as usize, h as usize, files.len()],
+        texels,
+    })
+}
+
+fn perturbation(obj_m: &glam::DMat4, p: &PerturbationDef) -> Perturbation {
+    let m = *obj_m * transform_matrix(&p.transform);
+    Perturbation {
+        q: Quadric::from_shape(&p.shape)
+            .transformed(&m)
+            .expect("validated transforms have positive scale"),
+        amplitude: p.amplitude,
+        centre: m.transform_point3(DVec3::ZERO),
+    }
+}
+
+pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
+    let camera = Camera::new(&def.camera).map_err(|e| {
+        let crate::camera::CameraError::Degenerate(m) = e;
+        Invalid {
+            path: vec![Seg::Field("camera".into())],
+            msg: m.to_string(),
+        }
+    })?;
+    let mut textures = Vec::new();
+    for (i, t) in def.textures.iter().enumerate() {
+        let mut c = Ctx {
+            path: vec![
+                Seg::Field("textures".into()),
+                Seg::Index(i),
+                Seg::Field("source".into()),
+            ],
+        };
+        let level = match &t.source {
+            TextureSource::Noise {
+                seed,
+                size,
+                octaves,
+                cells,
+            } => noise_level(*seed, size.map(|n| n as usize), *octaves, *cells),
+            TextureSource::Images { files } => load_layers(&c, base, files)?,
+        };
+        c.path.clear();
+        textures.push(Texture::new(
+            t.name.clone(),
+            transform_matrix(&t.transform),
+            t.parameterization,
+            t.filter,
+            level,
+        ));
+    }
+    let lights = def
+        .lights
+        .iter()
+        .map(|l| match *l {
+            LightDef::Directional { direction, color } => Light::Directional {
+                to_light: -DVec3::from(direction).normalize(),
+                color: DVec3::from(color),
+            },
+            LightDef::Point { position, color } => Light::Point {
+                position: DVec3::from(position),
+                color: DVec3::from(color),
+            },
+        })
+        .collect();
+    let objects = def
+        .objects
+        .iter()
+        .map(|o| {
+            let m = transform_matrix(&o.transform);
+            let base = Quadric::from_shape(&o.shape)
+                .transformed(&m)
+                .expect("validated transforms have positive scale");
+            let material = match &o.material {
+                MaterialDef::Opaque {
+                    color,
+                    ambient,
+                    diffuse,
+                    specular,
+                    shininess,
+                } => Material::Opaque {
+                    color: DVec3::from(*color),
+                    ambient: *ambient,
+                    diffuse: *diffuse,
+                    specular: *specular,
+                    shininess: *shininess,
+                },
+                MaterialDef::Translucent {
+                    color,
+                    density,
+                    texture,
+                    opacity,
+                } => Material::Translucent {
+                    color: DVec3::from(*color),
+                    density: *density,
+                    texture: texture
+                        .as_ref()
+                        .and_then(|n| def.textures.iter().position(|t| &t.name == n)),
+                    opacity: *opacity,
+                },
+            };
+            Object {
+                name: o.name.clone(),
+                form: FreeForm {
+                    base,
+                    perturbations: o
+                        .perturbations
+                        .iter()
+                        .map(|p| perturbation(&m, p))
+                        .collect(),
+                },
+                material,
+            }
+        })
+        .collect();
+    Ok(Scene {
+        background: DVec3::from(def.background),
+        camera,
+        lights,
+        objects,
+        textures,
+        def,
+    })
+}

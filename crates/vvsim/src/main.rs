@@ -1,0 +1,469 @@
+//! The `vvsim` command line: argument parsing and wiring only. Every user error ends the
+//! process with exit code 2 and one line saying what and where.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+use vv_ref::GoldenConfig;
+use vv_scene::{Frame, Scene};
+use vv_truth::TruthConfig;
+
+/// The built-in default scene (the paper's Figure 4), so `vvsim run` needs no file.
+const DEFAULT_SCENE: &str = include_str!("../../../configs/scenes/figure4.ron");
+const DEFAULT_SCENE_NAME: &str = "<built-in figure4.ron>";
+
+#[derive(Parser)]
+#[command(
+    name = "vvsim",
+    version,
+    about = "Cycle-level simulator of the Voxel-Volumes image generator"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum Model {
+    /// The float golden model (subdivision in f64).
+    Float,
+    /// The ground truth (world-space ray marching).
+    Truth,
+}
+
+#[derive(clap::Args, Clone)]
+struct SceneArgs {
+    /// Scene file (RON); the built-in Figure 4 scene when absent.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Override the camera's image width.
+    #[arg(long)]
+    width: Option<u32>,
+    /// Override the camera's image height.
+    #[arg(long)]
+    height: Option<u32>,
+}
+
+#[derive(clap::Args, Clone)]
+struct GoldenArgs {
+    /// Depth resolution of the golden model: 2^BITS levels of screen depth.
+    #[arg(long, default_value_t = GoldenConfig::default().depth_bits)]
+    depth_bits: u32,
+    /// Transparency below which a pixel is done.
+    #[arg(long, default_value_t = GoldenConfig::default().epsilon)]
+    epsilon: f64,
+    /// Turn ε early termination off.
+    #[arg(long)]
+    no_early_termination: bool,
+    /// Turn uniform segments off (subdivide translucent interiors to the finest level).
+    #[arg(long)]
+    no_uniform_segments: bool,
+    /// Level-of-detail bias of texture reads.
+    #[arg(long, default_value_t = 0.0)]
+    lod_bias: f64,
+    /// Use one w per perturbation (at its centre) instead of bounding w over each node.
+    #[arg(long)]
+    w_centre: bool,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Render a scene with one model; writes the PNG and, beside it, a .json of work counters.
+    Render {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[arg(long, value_enum, default_value_t = Model::Float)]
+        model: Model,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        golden: GoldenArgs,
+    },
+    /// Validate a scene file: exit 0 when usable, 2 with a located message when not.
+    Check { file: PathBuf },
+    /// Compare two PNG images of the same size: PSNR, max/mean error, SSIM.
+    Compare {
+        a: PathBuf,
+        b: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The main job: render the scene with the float golden model and the ground truth into
+    /// OUT, with the images, the resolved configuration and a report.
+    Run {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Skip the (slow) ground truth.
+        #[arg(long)]
+        no_truth: bool,
+        #[command(flatten)]
+        golden: GoldenArgs,
+    },
+}
+
+/// A user-facing failure: one line, exit code 2.
+struct Fail(String);
+
+impl<E: std::fmt::Display> From<E> for Fail {
+    fn from(e: E) -> Self {
+        Fail(e.to_string())
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match dispatch(cli.cmd) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Fail(msg)) => {
+            eprintln!("error: {}", msg.lines().collect::<Vec<_>>().join(" "));
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn dispatch(cmd: Cmd) -> Result<(), Fail> {
+    match cmd {
+        Cmd::Render {
+            scene,
+            model,
+            out,
+            golden,
+        } => render(&scene, model, &out, &golden),
+        Cmd::Check { file } => {
+            Scene::load(&file)?;
+            println!("{}: ok", file.display());
+            Ok(())
+        }
+        Cmd::Compare { a, b, json } => compare(&a, &b, json),
+        Cmd::Run {
+            scene,
+            out,
+            no_truth,
+            golden,
+        } => run(&scene, &out, no_truth, &golden),
+    }
+}
+
+fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
+    let size = match (args.width, args.height) {
+        (None, None) => None,
+        (w, h) => {
+            for (name, v) in [("--width", w), ("--height", h)] {
+                if let Some(v) = v {
+                    if v == 0 || v > vv_scene::MAX_RESOLUTION {
+                        return Err(Fail(format!(
+                            "{name} {v}: must be in 1..={}",
+                            vv_scene::MAX_RESOLUTION
+                        )));
+                    }
+                }
+            }
+            Some((w, h))
+        }
+    };
+    let (src, name, base) = match &args.scene {
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|e| Fail(format!("{}: {e}", p.display())))?,
+            p.display().to_string(),
+            p.parent().map(Path::to_path_buf).unwrap_or_default(),
+        ),
+        None => (
+            DEFAULT_SCENE.to_string(),
+            DEFAULT_SCENE_NAME.to_string(),
+            PathBuf::new(),
+        ),
+    };
+    // Resolve a one-sided override against the file's own size.
+    let size = match size {
+        None => None,
+        Some((w, h)) => {
+            let def = vv_scene::parse_def(&src, &name)?;
+            Some((
+                w.unwrap_or(def.camera.width),
+                h.unwrap_or(def.camera.height),
+            ))
+        }
+    };
+    Ok(Scene::parse(&src, &name, &base, size)?)
+}
+
+fn golden_config(a: &GoldenArgs) -> Result<GoldenConfig, Fail> {
+    if a.depth_bits == 0 || a.depth_bits > 24 {
+        return Err(Fail(format!(
+            "--depth-bits {}: must be in 1..=24",
+            a.depth_bits
+        )));
+    }
+    if !(a.epsilon.is_finite() && (0.0..1.0).contains(&a.epsilon)) {
+        return Err(Fail(format!("--epsilon {}: must be in [0, 1)", a.epsilon)));
+    }
+    if !a.lod_bias.is_finite() {
+        return Err(Fail("--lod-bias must be finite".into()));
+    }
+    Ok(GoldenConfig {
+        depth_bits: a.depth_bits,
+        epsilon: a.epsilon,
+        early_termination: !a.no_early_termination,
+        uniform_segments: !a.no_uniform_segments,
+        lod_bias: a.lod_bias,
+        w_mode: if a.w_centre {
+            vv_ref::WMode::Centre
+        } else {
+            vv_ref::WMode::Exact
+        },
+    })
+}
+
+/// Refuses to write an output over the scene it was made from.
+fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    if let Some(o) = canon(out) {
+        if inputs.iter().any(|i| canon(i).as_ref() == Some(&o)) {
+            return Err(Fail(format!(
+                "{}: refusing to overwrite an input file",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Writes text atomically: a temporary sibling, then a rename.
+fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
+    let tmp = vv_scene::frame::tmp_path(path);
+    std::fs::write(&tmp, text).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct RenderReport<C: Serialize> {
+    model: &'static str,
+    scene: String,
+    width: u32,
+    height: u32,
+    wall_s: f64,
+    counters: C,
+}
+
+fn render(args: &SceneArgs, model: Model, out: &Path, g: &GoldenArgs) -> Result<(), Fail> {
+    if out.extension().and_then(|e| e.to_str()) != Some("png") {
+        return Err(Fail(format!("--out {}: must end in .png", out.display())));
+    }
+    let inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
+    guard_output(out, &inputs)?;
+    let json_path = out.with_extension("json");
+    guard_output(&json_path, &inputs)?;
+    let scene = load_scene(args)?;
+    let cfg = golden_config(g)?;
+    let name = args
+        .scene
+        .as_ref()
+        .map_or(DEFAULT_SCENE_NAME.to_string(), |p| p.display().to_string());
+    let start = Instant::now();
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let json = match model {
+        Model::Float => {
+            let r = vv_ref::render(&scene, &cfg);
+            r.image.write_png(out)?;
+            serde_json::to_string_pretty(&RenderReport {
+                model: "float",
+                scene: name,
+                width: w,
+                height: h,
+                wall_s: start.elapsed().as_secs_f64(),
+                counters: r.counters,
+            })?
+        }
+        Model::Truth => {
+            let r = vv_truth::render(&scene, &TruthConfig::default());
+            r.image.write_png(out)?;
+            serde_json::to_string_pretty(&RenderReport {
+                model: "truth",
+                scene: name,
+                width: w,
+                height: h,
+                wall_s: start.elapsed().as_secs_f64(),
+                counters: r.counters,
+            })?
+        }
+    };
+    write_atomic(&json_path, &json)?;
+    println!("wrote {} and {}", out.display(), json_path.display());
+    Ok(())
+}
+
+fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
+    Ok(image::open(p)
+        .map_err(|e| Fail(format!("{}: {e}", p.display())))?
+        .to_rgb8())
+}
+
+fn compare(a: &Path, b: &Path, json: bool) -> Result<(), Fail> {
+    let (ia, ib) = (read_png(a)?, read_png(b)?);
+    if ia.dimensions() != ib.dimensions() {
+        return Err(Fail(format!(
+            "{} is {}×{} but {} is {}×{}",
+            a.display(),
+            ia.width(),
+            ia.height(),
+            b.display(),
+            ib.width(),
+            ib.height()
+        )));
+    }
+    let e = vv_report::compare(
+        ia.as_raw(),
+        ib.as_raw(),
+        ia.width() as usize,
+        ia.height() as usize,
+    );
+    if json {
+        println!("{}", serde_json::to_string_pretty(&e)?);
+    } else {
+        println!(
+            "psnr {:.2} dB  max {}  mean {:.3}  ssim {:.4}  >1: {:.2}%  >4: {:.2}%",
+            e.psnr_db,
+            e.max_abs,
+            e.mean_abs,
+            e.ssim,
+            e.frac_over_1 * 100.0,
+            e.frac_over_4 * 100.0
+        );
+    }
+    Ok(())
+}
+
+fn error_between(a: &Frame, b: &Frame) -> vv_report::ImageError {
+    vv_report::compare(
+        &a.to_rgb8(),
+        &b.to_rgb8(),
+        a.width as usize,
+        a.height as usize,
+    )
+}
+
+#[derive(Serialize)]
+struct RunReport {
+    scene: String,
+    width: u32,
+    height: u32,
+    pixels: u64,
+    golden: GoldenConfig,
+    float: vv_ref::Counters,
+    truth: Option<vv_truth::Counters>,
+    error: ErrorReport,
+    host: Host,
+}
+
+#[derive(Serialize)]
+struct ErrorReport {
+    float_vs_truth: Option<vv_report::ImageError>,
+}
+
+#[derive(Serialize)]
+struct Host {
+    wall_s: f64,
+    float_s: f64,
+    truth_s: Option<f64>,
+}
+
+fn run(args: &SceneArgs, out: &Path, no_truth: bool, g: &GoldenArgs) -> Result<(), Fail> {
+    let scene = load_scene(args)?;
+    let cfg = golden_config(g)?;
+    std::fs::create_dir_all(out).map_err(|e| Fail(format!("{}: {e}", out.display())))?;
+    let inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
+    for f in ["float.png", "truth.png", "config.ron", "report.json"] {
+        guard_output(&out.join(f), &inputs)?;
+    }
+    let start = Instant::now();
+    let float = vv_ref::render(&scene, &cfg);
+    let float_s = start.elapsed().as_secs_f64();
+    float.image.write_png(&out.join("float.png"))?;
+    let (truth, truth_s) = if no_truth {
+        (None, None)
+    } else {
+        let t0 = Instant::now();
+        let t = vv_truth::render(&scene, &TruthConfig::default());
+        let s = t0.elapsed().as_secs_f64();
+        t.image.write_png(&out.join("truth.png"))?;
+        (Some(t), Some(s))
+    };
+    #[derive(Serialize)]
+    struct Resolved<'a> {
+        scene: &'a vv_scene::SceneDef,
+        golden: &'a GoldenConfig,
+        truth: TruthConfig,
+    }
+    let resolved = ron::ser::to_string_pretty(
+        &Resolved {
+            scene: &scene.def,
+            golden: &cfg,
+            truth: TruthConfig::default(),
+        },
+        ron::ser::PrettyConfig::default(),
+    )?;
+    write_atomic(&out.join("config.ron"), &resolved)?;
+    let name = args
+        .scene
+        .as_ref()
+        .map_or(DEFAULT_SCENE_NAME.to_string(), |p| p.display().to_string());
+    let report = RunReport {
+        scene: name,
+        width: scene.camera.width,
+        height: scene.camera.height,
+        pixels: scene.camera.width as u64 * scene.camera.height as u64,
+        golden: cfg,
+        error: ErrorReport {
+            float_vs_truth: truth
+                .as_ref()
+                .map(|t| error_between(&t.image, &float.image)),
+        },
+        float: float.counters.clone(),
+        truth: truth.as_ref().map(|t| t.counters.clone()),
+        host: Host {
+            wall_s: start.elapsed().as_secs_f64(),
+            float_s,
+            truth_s,
+        },
+    };
+    write_atomic(
+        &out.join("report.json"),
+        &serde_json::to_string_pretty(&report)?,
+    )?;
+    println!("scene      {}", report.scene);
+    println!(
+        "pixels     {} ({}×{})",
+        report.pixels, report.width, report.height
+    );
+    println!(
+        "float      {:.3} s, {} node tests",
+        float_s, float.counters.tests
+    );
+    if let (Some(t), Some(s), Some(e)) = (&truth, truth_s, report.error.float_vs_truth) {
+        println!(
+            "truth      {:.3} s, {} F evaluations",
+            s, t.counters.f_evaluations
+        );
+        println!(
+            "float↔truth  PSNR {:.2} dB, max {}, SSIM {:.4}",
+            e.psnr_db, e.max_abs, e.ssim
+        );
+    }
+    println!("wrote      {}", out.display());
+    Ok(())
+}
