@@ -83,6 +83,38 @@ pub struct Render {
     pub counters: Counters,
 }
 
+/// Front-to-back accumulation of one segment (eqs. 3.1 and 1): P = 1 − e^(−σ·ΔZ),
+/// C += colour·P·T, T *= 1 − P. `sigma` is the extinction per world unit (σ = −ln(1 − Ω)).
+pub fn accumulate(t: &mut f64, c: &mut DVec3, colour: DVec3, sigma: f64, len: f64) {
+    let p = 1.0 - (-sigma * len).exp();
+    *c += colour * (p * *t);
+    *t *= 1.0 - p;
+}
+
+/// Conservative range of F = q₀ + Σ fᵢ·w⁴·max(qᵢ, 0)³ over a node, from the quadric bounds
+/// (R is monotone, so each term's ends follow from its quadric's ends and the sign of fᵢ) and
+/// the range `w4(i)` of w⁴ for perturbation i.
+pub fn free_form_range(
+    q: &[LocalQuadric],
+    amplitudes: &[f64],
+    w4: impl Fn(usize) -> (f64, f64),
+) -> (f64, f64) {
+    let (mut lo, mut hi) = q[0].bounds();
+    for (i, &amp) in amplitudes.iter().enumerate() {
+        let (l, h) = q[i + 1].bounds();
+        let (rl, rh) = (r_cubed(l), r_cubed(h));
+        let (wl, wh) = w4(i);
+        if amp >= 0.0 {
+            lo += amp * wl * rl;
+            hi += amp * wh * rh;
+        } else {
+            lo += amp * wh * rh;
+            hi += amp * wl * rl;
+        }
+    }
+    (lo, hi)
+}
+
 struct ScreenObject {
     /// Screen-space base quadric and perturbation quadrics.
     quadrics: Vec<DMat4>,
@@ -294,22 +326,11 @@ impl Golden<'_> {
         let o = &self.objects[e.id];
         self.n.tests += 1;
         self.n.quadric_bounds += e.q.len() as u64;
-        let (mut lo, mut hi) = e.q[0].bounds();
-        for (i, &amp) in o.amplitudes.iter().enumerate() {
-            let (l, h) = e.q[i + 1].bounds();
-            let (rl, rh) = (r_cubed(l), r_cubed(h));
-            let (wl, wh) = match self.cfg.w_mode {
-                WMode::Exact => w4,
-                WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
-            };
-            if amp >= 0.0 {
-                lo += amp * wl * rl;
-                hi += amp * wh * rh;
-            } else {
-                lo += amp * wh * rh;
-                hi += amp * wl * rl;
-            }
-        }
+        let mode = self.cfg.w_mode;
+        let (lo, hi) = free_form_range(&e.q, &o.amplitudes, |i| match mode {
+            WMode::Exact => w4,
+            WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
+        });
         if lo.is_nan() || hi.is_nan() {
             return Class::Crossing;
         }
@@ -517,9 +538,7 @@ impl Golden<'_> {
         if sigma <= 0.0 {
             return;
         }
-        let p = 1.0 - (-sigma * len).exp();
-        self.c[i] += col / sigma * (p * self.t[i]);
-        self.t[i] *= 1.0 - p;
+        accumulate(&mut self.t[i], &mut self.c[i], col / sigma, sigma, len);
         if self.cfg.early_termination && self.t[i] < self.cfg.epsilon {
             self.n.early_terminated_pixels += 1;
             self.finish(node);
@@ -547,6 +566,78 @@ impl Golden<'_> {
         if !self.done[i] {
             self.done[i] = true;
             self.tree.mark(node.x0, node.y0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn arb_local() -> impl Strategy<Value = LocalQuadric> {
+        (
+            prop::array::uniform6(-4.0f64..4.0),
+            prop::array::uniform3(-4.0f64..4.0),
+            -4.0f64..4.0,
+        )
+            .prop_map(|(a, b, c)| LocalQuadric { a, b, c })
+    }
+
+    proptest! {
+        /// The free-form interval test never culls a node holding a surface point: put a zero
+        /// of F at a random point of the box and the range must contain 0.
+        #[test]
+        fn interval_test_keeps_surface(base in arb_local(),
+                                       perts in prop::collection::vec((arb_local(), -50.0f64..50.0), 0..4),
+                                       u in prop::array::uniform3(-1.0f64..1.0),
+                                       w4lo in 0.01f64..2.0, w4span in 0.0f64..2.0, wt in 0.0f64..1.0) {
+            let u = glam::DVec3::from(u);
+            let w4hi = w4lo + w4span;
+            let w4 = w4lo + wt * w4span;
+            let mut q = vec![base];
+            let mut amps = vec![];
+            for (p, a) in &perts {
+                q.push(*p);
+                amps.push(*a);
+            }
+            let f = |q: &[LocalQuadric]| q[0].eval(u)
+                + amps.iter().enumerate().map(|(i, a)| a * w4 * r_cubed(q[i + 1].eval(u))).sum::<f64>();
+            let shift = f(&q);
+            q[0].c -= shift;
+            prop_assert!(f(&q).abs() < 1e-6 * (1.0 + shift.abs()));
+            let (lo, hi) = free_form_range(&q, &amps, |_| (w4lo, w4hi));
+            let tol = 1e-6 * (1.0 + shift.abs());
+            prop_assert!(lo <= tol && hi >= -tol, "range [{lo}, {hi}] misses the surface");
+        }
+
+        /// For a uniform medium, n thin segments accumulate to exactly one thick segment.
+        #[test]
+        fn thin_segments_equal_one_thick(sigma in 0.0f64..5.0, len in 0.0f64..10.0, n in 1usize..200,
+                                         col in prop::array::uniform3(0.0f64..1.0)) {
+            let col = DVec3::from(col);
+            let (mut t1, mut c1) = (1.0, DVec3::ZERO);
+            accumulate(&mut t1, &mut c1, col, sigma, len);
+            let (mut tn, mut cn) = (1.0, DVec3::ZERO);
+            for _ in 0..n {
+                accumulate(&mut tn, &mut cn, col, sigma, len / n as f64);
+            }
+            prop_assert!((t1 - tn).abs() < 1e-12, "{t1} vs {tn}");
+            prop_assert!((c1 - cn).abs().max_element() < 1e-12);
+            // And both equal the closed form: C = colour·(1 − T).
+            prop_assert!((c1 - col * (1.0 - t1)).abs().max_element() < 1e-12);
+        }
+
+        /// T never increases and stays in [0, 1]; C stays within the colours' range.
+        #[test]
+        fn accumulation_invariants(segs in prop::collection::vec((0.0f64..20.0, 0.0f64..3.0, 0.0f64..1.0), 1..50)) {
+            let (mut t, mut c) = (1.0, DVec3::ZERO);
+            for (sigma, len, g) in segs {
+                let before = t;
+                accumulate(&mut t, &mut c, DVec3::splat(g), sigma, len);
+                prop_assert!(t <= before && (0.0..=1.0).contains(&t));
+                prop_assert!(c.max_element() <= 1.0 - t + 1e-12 && c.min_element() >= 0.0);
+            }
         }
     }
 }

@@ -243,12 +243,43 @@ impl Scene {
 pub fn parse_def(src: &str, file: &str) -> Result<SceneDef, SceneError> {
     ron::Options::default()
         .from_str::<SceneDef>(src)
-        .map_err(|e| SceneError::Parse {
-            file: file.to_string(),
-            line: e.position.line,
-            col: e.position.col,
-            msg: e.code.to_string(),
+        .map_err(|e| {
+            let (mut line, mut col) = (e.position.line, e.position.col);
+            // RON reports an unknown field where it noticed it (often the next key); point at
+            // the field itself: its last occurrence as a key before that position.
+            if let ron::Error::NoSuchStructField { found, .. } = &e.code {
+                if let Some(pos) = last_key_before(src, found, line, col) {
+                    (line, col) = pos;
+                }
+            }
+            SceneError::Parse {
+                file: file.to_string(),
+                line,
+                col,
+                msg: e.code.to_string(),
+            }
         })
+}
+
+/// Line and column of the last `key:` before (line, col), outside comments and strings.
+fn last_key_before(src: &str, key: &str, line: usize, col: usize) -> Option<(usize, usize)> {
+    let mut best = None;
+    for (ln, text) in src.lines().enumerate().take(line) {
+        let code = text.split("//").next().unwrap_or("");
+        let mut from = 0;
+        while let Some(i) = code[from..].find(key) {
+            let at = from + i;
+            let before_ok =
+                at == 0 || !code[..at].ends_with(|c: char| c.is_alphanumeric() || c == '_');
+            let rest = code[at + key.len()..].trim_start();
+            let c1 = at + 1;
+            if before_ok && rest.starts_with(':') && (ln + 1 < line || c1 <= col) {
+                best = Some((ln + 1, c1));
+            }
+            from = at + key.len();
+        }
+    }
+    best
 }
 
 /// Turns a validation failure into an error that names file, line, column and field.
