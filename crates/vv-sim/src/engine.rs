@@ -1,0 +1,930 @@
+//! The clock, the scheduler and the per-tick context.
+//!
+//! Smart ticking is only worth having if it is *exactly* as good as ticking
+//! everything, so the engine never trusts itself to guess: a unit is skipped
+//! only while nothing it can observe changes (no new visible input, no new
+//! output room, no requested time reached), and under the unit contract (see
+//! [`Unit`]) such a tick would have been a no-op. Everything that could make
+//! results depend on tick order (visibility of pushes, visibility of freed
+//! room, end-of-cycle statistics) is defined at cycle granularity.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ConfigError, DeadlockReport, FifoReport, PortOp, SimError, UnitReport};
+use crate::fifo::{Fifo, FifoSpec, PushRefused, RefuseReason, NO_UNIT};
+use crate::stats::{EngineStats, FifoStats, Sample, UnitCounters, UnitStats};
+use crate::{FifoId, UnitId};
+
+const NEVER: u64 = u64::MAX;
+
+/// What a unit did in one tick. Anything but `Busy` promises that the tick
+/// changed no state (the engine also counts any push or pop as progress).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Tick {
+    /// Made progress (popped, pushed, or changed internal state).
+    Busy,
+    /// Has something to send but an output FIFO refused it.
+    StalledOutput,
+    /// Waits for an input item that is not visible yet.
+    StarvedInput,
+    /// Waits for a requested wake-up (e.g. a memory response) or has nothing to do.
+    Idle,
+}
+
+impl Tick {
+    /// Short label used in reports.
+    pub fn label(self) -> &'static str {
+        match self {
+            Tick::Busy => "busy",
+            Tick::StalledOutput => "stalled on output",
+            Tick::StarvedInput => "starved on input",
+            Tick::Idle => "idle",
+        }
+    }
+}
+
+/// How units are scheduled. Both give identical cycle counts, outputs and
+/// statistics except `ticks`/`asleep`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TickMode {
+    /// Skip units that made no progress until something they observe changes.
+    #[default]
+    Smart,
+    /// Tick every unit every cycle (the reference).
+    Naive,
+}
+
+/// Engine options.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EngineConfig {
+    /// Scheduling mode.
+    pub mode: TickMode,
+    /// Consecutive progress-free cycles (with work remaining) after which the
+    /// run stops with [`SimError::Deadlock`]. Must exceed the longest
+    /// legitimate wait (memory latency, ...).
+    pub watchdog_cycles: u64,
+    /// Take a [`Sample`] every this many cycles.
+    pub sample_every: Option<u64>,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            mode: TickMode::Smart,
+            watchdog_cycles: 10_000,
+            sample_every: None,
+        }
+    }
+}
+
+impl EngineConfig {
+    /// Default configuration in the given mode.
+    pub fn with_mode(mode: TickMode) -> Self {
+        EngineConfig {
+            mode,
+            ..Self::default()
+        }
+    }
+}
+
+/// A hardware unit.
+///
+/// Contract (what makes smart ticking exact): when `tick` returns anything
+/// but [`Tick::Busy`] it must not have changed the unit's state, and what it
+/// does must depend only on its state and on what its FIFOs show (visible
+/// input items, output room) — if it would behave differently at a later
+/// cycle merely because time passed, it must ask to be woken by then with
+/// [`Ctx::wake_at`] in that same tick. The engine counts a tick that pushed
+/// or popped as progress whatever it returns; returning `Busy` without
+/// changing anything is allowed (it only costs ticks).
+pub trait Unit<M> {
+    /// One clock of work.
+    fn tick(&mut self, ctx: &mut Ctx<'_, M>) -> Tick;
+    /// Whether the unit holds pending work (items, outstanding requests).
+    /// The run ends when no unit has work, no FIFO holds an item and no wake
+    /// request is pending.
+    fn has_work(&self) -> bool;
+    /// Free-form state for deadlock reports.
+    fn describe(&self) -> String {
+        String::new()
+    }
+}
+
+impl<M, U: Unit<M> + ?Sized> Unit<M> for Box<U> {
+    fn tick(&mut self, ctx: &mut Ctx<'_, M>) -> Tick {
+        (**self).tick(ctx)
+    }
+    fn has_work(&self) -> bool {
+        (**self).has_work()
+    }
+    fn describe(&self) -> String {
+        (**self).describe()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+struct Event {
+    cycle: u64,
+    unit: u32,
+}
+
+impl Ord for Event {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // BinaryHeap is a max-heap; earliest cycle first.
+        other
+            .cycle
+            .cmp(&self.cycle)
+            .then(other.unit.cmp(&self.unit))
+    }
+}
+
+impl PartialOrd for Event {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// When each unit is next ticked (smart mode).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct Sched {
+    /// Next cycle the unit will be ticked; NEVER while asleep without event.
+    scheduled: Vec<u64>,
+    heap: BinaryHeap<Event>,
+    /// Units to tick at `now + 1`.
+    next: Vec<u32>,
+}
+
+impl Sched {
+    /// Makes sure `u` is ticked no later than `cycle` (> now).
+    #[inline]
+    fn wake(&mut self, now: u64, u: u32, cycle: u64) {
+        let s = &mut self.scheduled[u as usize];
+        if cycle < *s {
+            *s = cycle;
+            if cycle == now + 1 {
+                self.next.push(u);
+            } else {
+                self.heap.push(Event { cycle, unit: u });
+            }
+        }
+    }
+}
+
+/// What a unit sees during its tick.
+pub struct Ctx<'a, M> {
+    now: u64,
+    unit: u32,
+    smart: bool,
+    fifos: &'a mut [Fifo<M>],
+    sched: &'a mut Sched,
+    fifo_items: &'a mut u64,
+    wake: u64,
+    ops: u32,
+    misuse: Option<(u32, PortOp)>,
+}
+
+impl<M> Ctx<'_, M> {
+    /// Current cycle.
+    #[inline]
+    pub fn now(&self) -> u64 {
+        self.now
+    }
+
+    /// Id of the unit being ticked.
+    #[inline]
+    pub fn unit(&self) -> UnitId {
+        UnitId(self.unit)
+    }
+
+    #[inline]
+    fn check(&mut self, f: FifoId, op: PortOp) -> bool {
+        let ok = match self.fifos.get(f.index()) {
+            Some(q) => match op {
+                PortOp::Push => q.writer == self.unit,
+                PortOp::Pop => q.reader == self.unit,
+            },
+            None => false,
+        };
+        if !ok && self.misuse.is_none() {
+            self.misuse = Some((f.0, op));
+        }
+        ok
+    }
+
+    /// Items of input `f` that may be popped this cycle.
+    #[inline]
+    pub fn available(&mut self, f: FifoId) -> usize {
+        if !self.check(f, PortOp::Pop) {
+            return 0;
+        }
+        self.fifos[f.index()].visible(self.now)
+    }
+
+    /// Oldest visible item of input `f`.
+    #[inline]
+    pub fn peek(&mut self, f: FifoId) -> Option<&M> {
+        if !self.check(f, PortOp::Pop) {
+            return None;
+        }
+        self.fifos[f.index()].peek(self.now)
+    }
+
+    /// Removes the oldest visible item of input `f`. The room it frees is
+    /// seen by the writer from the next cycle on.
+    #[inline]
+    pub fn pop(&mut self, f: FifoId) -> Option<M> {
+        if !self.check(f, PortOp::Pop) {
+            return None;
+        }
+        let now = self.now;
+        let q = &mut self.fifos[f.index()];
+        let item = q.pop(now)?;
+        let writer = q.writer;
+        *self.fifo_items -= 1;
+        self.ops += 1;
+        if self.smart {
+            self.sched.wake(now, writer, now + 1);
+        }
+        Some(item)
+    }
+
+    /// Items output `f` would accept now (capacity and width).
+    #[inline]
+    pub fn room(&mut self, f: FifoId) -> usize {
+        if !self.check(f, PortOp::Push) {
+            return 0;
+        }
+        self.fifos[f.index()].room(self.now)
+    }
+
+    /// Sends `item` on output `f`; it is visible to the reader `latency`
+    /// cycles later. A refusal hands the item back.
+    #[inline]
+    pub fn push(&mut self, f: FifoId, item: M) -> Result<(), PushRefused<M>> {
+        if !self.check(f, PortOp::Push) {
+            return Err(PushRefused {
+                item,
+                reason: RefuseReason::NotWriter,
+            });
+        }
+        let now = self.now;
+        let q = &mut self.fifos[f.index()];
+        let ready = q.push(now, item)?;
+        let reader = q.reader;
+        *self.fifo_items += 1;
+        self.ops += 1;
+        if self.smart {
+            self.sched.wake(now, reader, ready);
+        }
+        Ok(())
+    }
+
+    /// Asks to be ticked again at `cycle` (clamped to the next cycle). Only
+    /// matters if this tick makes no progress: a busy unit is ticked next
+    /// cycle anyway and must ask again when it goes idle.
+    #[inline]
+    pub fn wake_at(&mut self, cycle: u64) {
+        let c = cycle.max(self.now + 1);
+        self.wake = self.wake.min(c);
+    }
+
+    /// [`Ctx::wake_at`] `now + delay`.
+    #[inline]
+    pub fn wake_in(&mut self, delay: u64) {
+        self.wake_at(self.now.saturating_add(delay));
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct UnitState {
+    name: String,
+    inputs: Vec<u32>,
+    outputs: Vec<u32>,
+    last_tick: u64,
+    last_outcome: Tick,
+    /// Cycles `< accounted` are in `counters`.
+    accounted: u64,
+    has_work: bool,
+    pending_wake: u64,
+    counters: UnitCounters,
+    ticks: u64,
+    asleep: u64,
+    listed: u64,
+}
+
+/// Whether a run ended or paused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RunStatus {
+    /// All work done; `cycles` cycles were simulated.
+    Finished {
+        /// Cycle count of the run.
+        cycles: u64,
+    },
+    /// Stopped at the requested limit before ticking `cycle`.
+    Paused {
+        /// Next cycle to simulate.
+        cycle: u64,
+    },
+}
+
+/// The simulator: units of type `U` exchanging messages of type `M`.
+///
+/// `U` is typically an enum of the model's units (serialisable, so the whole
+/// engine is a checkpoint) or `Box<dyn Unit<M>>`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(bound(
+    serialize = "M: Serialize, U: Serialize",
+    deserialize = "M: Deserialize<'de>, U: Deserialize<'de>"
+))]
+pub struct Engine<M, U> {
+    config: EngineConfig,
+    now: u64,
+    units: Vec<U>,
+    state: Vec<UnitState>,
+    fifos: Vec<Fifo<M>>,
+    sched: Sched,
+    current: Vec<u32>,
+    started: bool,
+    last_progress_end: u64,
+    units_with_work: u64,
+    pending_wakes: u64,
+    fifo_items: u64,
+    unit_ticks: u64,
+    samples: Vec<Sample>,
+    next_sample: u64,
+    end: Option<u64>,
+    deadlock: Option<Box<DeadlockReport>>,
+    /// A unit broke the port rules; the cycle was abandoned half-way, so
+    /// the engine refuses to continue. Not part of checkpoints.
+    #[serde(skip)]
+    misuse: Option<SimError>,
+}
+
+impl<M, U: Unit<M>> Engine<M, U> {
+    /// An empty engine.
+    pub fn new(config: EngineConfig) -> Self {
+        Engine {
+            next_sample: config.sample_every.unwrap_or(0),
+            config,
+            now: 0,
+            units: Vec::new(),
+            state: Vec::new(),
+            fifos: Vec::new(),
+            sched: Sched::default(),
+            current: Vec::new(),
+            started: false,
+            last_progress_end: 0,
+            units_with_work: 0,
+            pending_wakes: 0,
+            fifo_items: 0,
+            unit_ticks: 0,
+            samples: Vec::new(),
+            end: None,
+            deadlock: None,
+            misuse: None,
+        }
+    }
+
+    /// Configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.config
+    }
+
+    fn not_started(&self) -> Result<(), ConfigError> {
+        if self.started {
+            Err(ConfigError::InvalidConfig(
+                "the model cannot change after the run started".into(),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Adds a link. Invalid parameters are an error.
+    pub fn add_fifo(&mut self, spec: FifoSpec) -> Result<FifoId, ConfigError> {
+        self.not_started()?;
+        spec.validate()?;
+        self.fifos.push(Fifo::new(spec));
+        Ok(FifoId(self.fifos.len() as u32 - 1))
+    }
+
+    /// Adds a unit that reads `inputs` and writes `outputs`. Each FIFO has
+    /// exactly one writer and one reader.
+    pub fn add_unit(
+        &mut self,
+        name: impl Into<String>,
+        unit: U,
+        inputs: &[FifoId],
+        outputs: &[FifoId],
+    ) -> Result<UnitId, ConfigError> {
+        self.not_started()?;
+        let name = name.into();
+        let id = self.units.len() as u32;
+        for (list, role) in [(inputs, "reader"), (outputs, "writer")] {
+            for (i, f) in list.iter().enumerate() {
+                let Some(q) = self.fifos.get(f.index()) else {
+                    return Err(ConfigError::UnknownFifo {
+                        unit: name,
+                        fifo: f.0,
+                    });
+                };
+                let holder = if role == "reader" { q.reader } else { q.writer };
+                let dup = list[..i].contains(f);
+                if holder != NO_UNIT || dup {
+                    let existing = if dup {
+                        name.clone()
+                    } else {
+                        self.state[holder as usize].name.clone()
+                    };
+                    return Err(ConfigError::PortTaken {
+                        fifo: q.spec.name.clone(),
+                        role,
+                        existing,
+                        unit: name,
+                    });
+                }
+            }
+        }
+        for f in inputs {
+            self.fifos[f.index()].reader = id;
+        }
+        for f in outputs {
+            self.fifos[f.index()].writer = id;
+        }
+        self.units.push(unit);
+        self.state.push(UnitState {
+            name,
+            inputs: inputs.iter().map(|f| f.0).collect(),
+            outputs: outputs.iter().map(|f| f.0).collect(),
+            last_tick: NEVER,
+            last_outcome: Tick::Idle,
+            accounted: 0,
+            has_work: false,
+            pending_wake: NEVER,
+            counters: UnitCounters::default(),
+            ticks: 0,
+            asleep: 0,
+            listed: NEVER,
+        });
+        Ok(UnitId(id))
+    }
+
+    /// The unit with this id.
+    pub fn unit(&self, id: UnitId) -> Option<&U> {
+        self.units.get(id.index())
+    }
+
+    /// The unit with this id, mutably (e.g. to read out results).
+    pub fn unit_mut(&mut self, id: UnitId) -> Option<&mut U> {
+        self.units.get_mut(id.index())
+    }
+
+    /// Id of the first unit with this name.
+    pub fn unit_id(&self, name: &str) -> Option<UnitId> {
+        self.state
+            .iter()
+            .position(|s| s.name == name)
+            .map(|i| UnitId(i as u32))
+    }
+
+    /// Id of the first FIFO with this name.
+    pub fn fifo_id(&self, name: &str) -> Option<FifoId> {
+        self.fifos
+            .iter()
+            .position(|q| q.spec.name == name)
+            .map(|i| FifoId(i as u32))
+    }
+
+    /// Items currently in a FIFO (in flight plus waiting).
+    pub fn fifo_len(&self, id: FifoId) -> Option<usize> {
+        self.fifos.get(id.index()).map(|q| q.q.len())
+    }
+
+    /// Next cycle to simulate (or the cycle count once ended).
+    pub fn now(&self) -> u64 {
+        self.end.unwrap_or(self.now)
+    }
+
+    /// Samples taken so far.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    fn start(&mut self) -> Result<(), ConfigError> {
+        if self.config.sample_every == Some(0) {
+            return Err(ConfigError::InvalidConfig(
+                "sample_every must be >= 1".into(),
+            ));
+        }
+        if self.config.watchdog_cycles == 0 {
+            return Err(ConfigError::InvalidConfig(
+                "watchdog_cycles must be >= 1".into(),
+            ));
+        }
+        for q in &self.fifos {
+            for (who, role) in [(q.writer, "writer"), (q.reader, "reader")] {
+                if who == NO_UNIT {
+                    return Err(ConfigError::Unconnected {
+                        fifo: q.spec.name.clone(),
+                        role,
+                    });
+                }
+            }
+        }
+        let n = self.units.len();
+        self.units_with_work = 0;
+        for (u, s) in self.units.iter().zip(self.state.iter_mut()) {
+            s.has_work = u.has_work();
+            self.units_with_work += u64::from(s.has_work);
+        }
+        self.sched.scheduled = vec![0; n];
+        self.sched.next = (0..n as u32).collect();
+        self.sched.next.reserve(n);
+        self.current = Vec::with_capacity(n);
+        self.started = true;
+        Ok(())
+    }
+
+    fn work_remains(&self) -> bool {
+        self.units_with_work > 0 || self.fifo_items > 0 || self.pending_wakes > 0
+    }
+
+    /// Runs to the end. Returns the cycle count.
+    pub fn run(&mut self) -> Result<u64, SimError> {
+        match self.run_until(NEVER)? {
+            RunStatus::Finished { cycles } => Ok(cycles),
+            RunStatus::Paused { cycle } => Ok(cycle),
+        }
+    }
+
+    /// Runs until the end or until cycle `limit` is reached (not ticked).
+    /// A paused engine can be serialised and resumed.
+    pub fn run_until(&mut self, limit: u64) -> Result<RunStatus, SimError> {
+        if let Some(r) = &self.deadlock {
+            return Err(SimError::Deadlock(r.clone()));
+        }
+        if let Some(e) = &self.misuse {
+            return Err(e.clone());
+        }
+        if let Some(cycles) = self.end {
+            return Ok(RunStatus::Finished { cycles });
+        }
+        if !self.started {
+            self.start()?;
+        }
+        let smart = self.config.mode == TickMode::Smart;
+        let watchdog = self.config.watchdog_cycles;
+        loop {
+            let now = self.now;
+            self.take_samples(now);
+            if now >= limit {
+                return Ok(RunStatus::Paused { cycle: now });
+            }
+            let ticked = if smart {
+                self.tick_smart(now)
+            } else {
+                self.tick_naive(now)
+            };
+            let progress = match ticked {
+                Ok(p) => p,
+                Err(e) => {
+                    self.misuse = Some(e.clone());
+                    return Err(e);
+                }
+            };
+            if !self.work_remains() {
+                return Ok(self.finish(now + 1));
+            }
+            if progress {
+                self.last_progress_end = now + 1;
+            } else if now + 1 - self.last_progress_end >= watchdog {
+                return Err(self.fire(now));
+            }
+            if !smart {
+                self.now = now + 1;
+                continue;
+            }
+            let next = self.next_event(now);
+            let fire_at = self.last_progress_end.saturating_add(watchdog - 1);
+            if next > fire_at {
+                // Nothing changes before the watchdog would fire.
+                if fire_at >= limit {
+                    self.now = limit;
+                    continue;
+                }
+                self.take_samples(fire_at);
+                return Err(self.fire(fire_at));
+            }
+            self.now = next.min(limit);
+        }
+    }
+
+    fn next_event(&mut self, now: u64) -> u64 {
+        if !self.sched.next.is_empty() {
+            return now + 1;
+        }
+        while let Some(ev) = self.sched.heap.peek() {
+            if self.sched.scheduled[ev.unit as usize] == ev.cycle {
+                return ev.cycle;
+            }
+            self.sched.heap.pop();
+        }
+        NEVER
+    }
+
+    fn finish(&mut self, cycles: u64) -> RunStatus {
+        self.end = Some(cycles);
+        self.take_samples(cycles);
+        RunStatus::Finished { cycles }
+    }
+
+    fn fire(&mut self, cycle: u64) -> SimError {
+        let end = cycle + 1;
+        self.end = Some(end);
+        self.take_samples(end);
+        let units = self
+            .units
+            .iter()
+            .zip(&self.state)
+            .map(|(u, s)| UnitReport {
+                name: s.name.clone(),
+                state: s.last_outcome,
+                has_work: s.has_work,
+                detail: u.describe(),
+            })
+            .collect();
+        let report = |q: &Fifo<M>| FifoReport {
+            name: q.spec.name.clone(),
+            occupancy: q.q.len() as u32,
+            capacity: q.spec.capacity,
+        };
+        let full_fifos = self
+            .fifos
+            .iter()
+            .filter(|q| q.q.len() >= q.spec.capacity as usize)
+            .map(report)
+            .collect();
+        let empty_fifos = self
+            .fifos
+            .iter()
+            .filter(|q| q.q.is_empty())
+            .map(report)
+            .collect();
+        let r = Box::new(DeadlockReport {
+            cycle,
+            stalled_since: self.last_progress_end,
+            units,
+            full_fifos,
+            empty_fifos,
+        });
+        self.deadlock = Some(r.clone());
+        SimError::Deadlock(r)
+    }
+
+    fn tick_naive(&mut self, now: u64) -> Result<bool, SimError> {
+        let mut progress = false;
+        for u in 0..self.units.len() as u32 {
+            progress |= self.tick_unit(u, now, false)?;
+        }
+        Ok(progress)
+    }
+
+    fn tick_smart(&mut self, now: u64) -> Result<bool, SimError> {
+        let mut current = std::mem::take(&mut self.current);
+        current.clear();
+        std::mem::swap(&mut current, &mut self.sched.next);
+        // `current` now holds the units scheduled for now + those from the
+        // heap; filter duplicates and stale entries.
+        while let Some(ev) = self.sched.heap.peek() {
+            if ev.cycle > now {
+                break;
+            }
+            let ev = *ev;
+            self.sched.heap.pop();
+            if ev.cycle == now {
+                current.push(ev.unit);
+            }
+        }
+        let mut progress = false;
+        let mut result = Ok(());
+        for &u in &current {
+            let s = &mut self.state[u as usize];
+            if self.sched.scheduled[u as usize] != now || s.listed == now {
+                continue;
+            }
+            s.listed = now;
+            match self.tick_unit(u, now, true) {
+                Ok(p) => progress |= p,
+                Err(e) => {
+                    result = Err(e);
+                    break;
+                }
+            }
+        }
+        self.current = current;
+        result.map(|()| progress)
+    }
+
+    #[inline]
+    fn tick_unit(&mut self, u: u32, now: u64, smart: bool) -> Result<bool, SimError> {
+        let i = u as usize;
+        let s = &mut self.state[i];
+        // Charge the cycles it slept to the outcome that put it to sleep.
+        let gap = now - s.accounted;
+        if gap > 0 {
+            add(&mut s.counters, s.last_outcome, gap);
+            s.asleep += gap;
+            for &f in &s.outputs {
+                let q = &mut self.fifos[f as usize];
+                if q.refused_cycle == s.last_tick {
+                    q.refused += gap * u64::from(q.refused_in_cycle);
+                }
+            }
+        }
+        let mut ctx = Ctx {
+            now,
+            unit: u,
+            smart,
+            fifos: &mut self.fifos,
+            sched: &mut self.sched,
+            fifo_items: &mut self.fifo_items,
+            wake: NEVER,
+            ops: 0,
+            misuse: None,
+        };
+        let outcome = self.units[i].tick(&mut ctx);
+        let (ops, wake, misuse) = (ctx.ops, ctx.wake, ctx.misuse);
+        let s = &mut self.state[i];
+        if let Some((f, op)) = misuse {
+            return Err(SimError::PortMisuse {
+                cycle: now,
+                unit: s.name.clone(),
+                fifo: self
+                    .fifos
+                    .get(f as usize)
+                    .map_or_else(|| format!("#{f}"), |q| q.spec.name.clone()),
+                op,
+            });
+        }
+        let progress = outcome == Tick::Busy || ops > 0;
+        let outcome = if progress { Tick::Busy } else { outcome };
+        add(&mut s.counters, outcome, 1);
+        s.accounted = now + 1;
+        s.last_tick = now;
+        s.last_outcome = outcome;
+        s.ticks += 1;
+        self.unit_ticks += 1;
+        let hw = self.units[i].has_work();
+        if hw != s.has_work {
+            s.has_work = hw;
+            if hw {
+                self.units_with_work += 1;
+            } else {
+                self.units_with_work -= 1;
+            }
+        }
+        let pw = if progress { NEVER } else { wake };
+        if (pw != NEVER) != (s.pending_wake != NEVER) {
+            if pw != NEVER {
+                self.pending_wakes += 1;
+            } else {
+                self.pending_wakes -= 1;
+            }
+        }
+        s.pending_wake = pw;
+        if smart {
+            if progress {
+                self.sched.scheduled[i] = now + 1;
+                self.sched.next.push(u);
+            } else {
+                let mut at = pw;
+                for &f in &s.inputs {
+                    if let Some(a) = self.fifos[f as usize].next_arrival(now) {
+                        at = at.min(a);
+                    }
+                }
+                for &f in &s.outputs {
+                    if self.fifos[f as usize].pop_cycle == now {
+                        at = at.min(now + 1);
+                    }
+                }
+                self.sched.scheduled[i] = NEVER;
+                if at != NEVER {
+                    self.sched.wake(now, u, at);
+                }
+            }
+        }
+        Ok(progress)
+    }
+
+    /// Counters of unit `i` over cycles `< end`, including cycles it slept.
+    fn counters_until(&self, i: usize, end: u64) -> UnitCounters {
+        let s = &self.state[i];
+        let mut c = s.counters;
+        if end > s.accounted && s.last_tick != NEVER {
+            add(&mut c, s.last_outcome, end - s.accounted);
+        }
+        c
+    }
+
+    fn take_samples(&mut self, upto: u64) {
+        let Some(every) = self.config.sample_every else {
+            return;
+        };
+        while self.next_sample <= upto {
+            let c = self.next_sample;
+            let sample = Sample {
+                cycle: c,
+                fifo_occupancy: self.fifos.iter().map(|q| q.q.len() as u32).collect(),
+                units: (0..self.units.len())
+                    .map(|i| self.counters_until(i, c))
+                    .collect(),
+            };
+            self.samples.push(sample);
+            self.next_sample += every;
+        }
+    }
+
+    /// Statistics of the run so far (complete once it ended).
+    pub fn stats(&self) -> EngineStats {
+        let end = self.now();
+        let units = self
+            .state
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let mut asleep = s.asleep;
+                if s.last_tick != NEVER && self.config.mode == TickMode::Smart {
+                    asleep += end.saturating_sub(s.accounted);
+                }
+                UnitStats {
+                    name: s.name.clone(),
+                    cycles: self.counters_until(i, end),
+                    ticks: s.ticks,
+                    asleep,
+                }
+            })
+            .collect();
+        let fifos = self
+            .fifos
+            .iter()
+            .map(|q| {
+                let w = &self.state.get(q.writer as usize);
+                let mut refused = q.refused;
+                if let Some(w) = w {
+                    if w.last_tick != NEVER && q.refused_cycle == w.last_tick {
+                        refused += end.saturating_sub(w.accounted) * u64::from(q.refused_in_cycle);
+                    }
+                }
+                let histogram = q.hist_until(end);
+                let total: u64 = histogram.iter().sum();
+                let weighted: u64 = histogram
+                    .iter()
+                    .enumerate()
+                    .map(|(k, n)| k as u64 * n)
+                    .sum();
+                FifoStats {
+                    name: q.spec.name.clone(),
+                    capacity: q.spec.capacity,
+                    latency: q.spec.latency,
+                    width: q.spec.width,
+                    pushes: q.pushes,
+                    pops: q.pops,
+                    refused_pushes: refused,
+                    max_occupancy: histogram.iter().rposition(|&n| n > 0).unwrap_or(0) as u32,
+                    mean_occupancy: if total == 0 {
+                        0.0
+                    } else {
+                        weighted as f64 / total as f64
+                    },
+                    histogram,
+                }
+            })
+            .collect();
+        EngineStats {
+            mode: self.config.mode,
+            cycles: end,
+            unit_ticks: self.unit_ticks,
+            units,
+            fifos,
+        }
+    }
+
+    /// All units, in registration order.
+    pub fn units(&self) -> &[U] {
+        &self.units
+    }
+}
+
+#[inline]
+fn add(c: &mut UnitCounters, t: Tick, n: u64) {
+    match t {
+        Tick::Busy => c.busy += n,
+        Tick::StalledOutput => c.stalled_output += n,
+        Tick::StarvedInput => c.starved_input += n,
+        Tick::Idle => c.idle += n,
+    }
+}

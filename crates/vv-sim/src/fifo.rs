@@ -1,0 +1,303 @@
+//! Links between units.
+//!
+//! A FIFO is single-writer/single-reader on purpose: with one writer, the
+//! per-cycle width budget and the order of items never depend on which unit
+//! is ticked first. Items carry the cycle at which they become visible, so
+//! latency costs nothing per cycle (no shifting pipeline registers).
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ConfigError;
+
+/// Largest capacity accepted; the occupancy histogram has `capacity + 1`
+/// buckets, so this bounds its memory.
+pub const MAX_CAPACITY: u32 = 1 << 20;
+
+/// Static parameters of a link.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FifoSpec {
+    /// Name used in statistics and deadlock reports.
+    pub name: String,
+    /// Items that may be in the FIFO at once, in flight or waiting (≥ 1).
+    pub capacity: u32,
+    /// Cycles from push to earliest pop (≥ 1).
+    pub latency: u32,
+    /// Items the FIFO accepts per cycle (≥ 1).
+    pub width: u32,
+}
+
+impl FifoSpec {
+    /// A spec with the given parameters; checked by [`FifoSpec::validate`]
+    /// when added to an engine.
+    pub fn new(name: impl Into<String>, capacity: u32, latency: u32, width: u32) -> Self {
+        FifoSpec {
+            name: name.into(),
+            capacity,
+            latency,
+            width,
+        }
+    }
+
+    /// Rejects parameters the timing model cannot honour.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |what: &'static str, value: u32| ConfigError::InvalidFifo {
+            fifo: self.name.clone(),
+            what,
+            value,
+        };
+        if self.capacity == 0 || self.capacity > MAX_CAPACITY {
+            return Err(bad("capacity", self.capacity));
+        }
+        if self.latency == 0 {
+            return Err(bad("latency", self.latency));
+        }
+        if self.width == 0 {
+            return Err(bad("width", self.width));
+        }
+        Ok(())
+    }
+}
+
+/// Why a push was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RefuseReason {
+    /// Capacity reached (counting room freed this cycle as still occupied).
+    Full,
+    /// This cycle's width is used up.
+    WidthExhausted,
+    /// The pushing unit is not the FIFO's declared writer.
+    NotWriter,
+}
+
+/// A refused push hands the item back so the sender can keep it and stall.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PushRefused<M> {
+    /// The item that was not accepted.
+    pub item: M,
+    /// Why.
+    pub reason: RefuseReason,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct Slot<M> {
+    pub ready: u64,
+    pub item: M,
+}
+
+const NEVER: u64 = u64::MAX;
+
+/// Mutable state of one link; plain data for checkpoints.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct Fifo<M> {
+    pub spec: FifoSpec,
+    pub writer: u32,
+    pub reader: u32,
+    pub q: VecDeque<Slot<M>>,
+    pub push_cycle: u64,
+    pub pushes_in_cycle: u32,
+    pub pop_cycle: u64,
+    pub pops_in_cycle: u32,
+    pub refused_cycle: u64,
+    pub refused_in_cycle: u32,
+    pub pushes: u64,
+    pub pops: u64,
+    pub refused: u64,
+    /// `hist[k]` = number of cycles that ended with occupancy `k`.
+    pub hist: Vec<u64>,
+    /// First cycle whose end occupancy is not yet in `hist`.
+    pub hist_from: u64,
+}
+
+pub(crate) const NO_UNIT: u32 = u32::MAX;
+
+impl<M> Fifo<M> {
+    pub fn new(spec: FifoSpec) -> Self {
+        let cap = spec.capacity as usize;
+        Fifo {
+            q: VecDeque::with_capacity(cap),
+            hist: vec![0; cap + 1],
+            spec,
+            writer: NO_UNIT,
+            reader: NO_UNIT,
+            push_cycle: NEVER,
+            pushes_in_cycle: 0,
+            pop_cycle: NEVER,
+            pops_in_cycle: 0,
+            refused_cycle: NEVER,
+            refused_in_cycle: 0,
+            pushes: 0,
+            pops: 0,
+            refused: 0,
+            hist_from: 0,
+        }
+    }
+
+    #[inline]
+    fn note_occupancy_change(&mut self, now: u64) {
+        let len = self.q.len();
+        self.hist[len] += now - self.hist_from;
+        self.hist_from = now;
+    }
+
+    /// Items that the reader may pop at `now`.
+    #[inline]
+    pub fn visible(&self, now: u64) -> usize {
+        match self.q.back() {
+            None => 0,
+            Some(s) if s.ready <= now => self.q.len(),
+            Some(_) => self.q.partition_point(|s| s.ready <= now),
+        }
+    }
+
+    /// Visibility cycle of the first item not yet visible at `now`.
+    #[inline]
+    pub fn next_arrival(&self, now: u64) -> Option<u64> {
+        match self.q.back() {
+            Some(s) if s.ready > now => {
+                Some(self.q[self.q.partition_point(|s| s.ready <= now)].ready)
+            }
+            _ => None,
+        }
+    }
+
+    /// Room as seen by the writer at `now`: pops of this cycle do not count
+    /// yet, and the width budget is applied.
+    #[inline]
+    pub fn room(&self, now: u64) -> usize {
+        let popped = if self.pop_cycle == now {
+            self.pops_in_cycle as usize
+        } else {
+            0
+        };
+        let pushed = if self.push_cycle == now {
+            self.pushes_in_cycle
+        } else {
+            0
+        };
+        let cap_room = (self.spec.capacity as usize).saturating_sub(self.q.len() + popped);
+        cap_room.min(self.spec.width.saturating_sub(pushed) as usize)
+    }
+
+    #[inline]
+    pub fn peek(&self, now: u64) -> Option<&M> {
+        match self.q.front() {
+            Some(s) if s.ready <= now => Some(&s.item),
+            _ => None,
+        }
+    }
+
+    #[inline]
+    pub fn pop(&mut self, now: u64) -> Option<M> {
+        match self.q.front() {
+            Some(s) if s.ready <= now => {}
+            _ => return None,
+        }
+        self.note_occupancy_change(now);
+        let slot = self.q.pop_front()?;
+        if self.pop_cycle != now {
+            self.pop_cycle = now;
+            self.pops_in_cycle = 0;
+        }
+        self.pops_in_cycle += 1;
+        self.pops += 1;
+        Some(slot.item)
+    }
+
+    /// Pushes or refuses. On success returns the visibility cycle.
+    #[inline]
+    pub fn push(&mut self, now: u64, item: M) -> Result<u64, PushRefused<M>> {
+        if self.push_cycle != now {
+            self.push_cycle = now;
+            self.pushes_in_cycle = 0;
+        }
+        let popped = if self.pop_cycle == now {
+            self.pops_in_cycle as usize
+        } else {
+            0
+        };
+        let reason = if self.pushes_in_cycle >= self.spec.width {
+            Some(RefuseReason::WidthExhausted)
+        } else if self.q.len() + popped >= self.spec.capacity as usize {
+            Some(RefuseReason::Full)
+        } else {
+            None
+        };
+        if let Some(reason) = reason {
+            self.refuse(now);
+            return Err(PushRefused { item, reason });
+        }
+        self.note_occupancy_change(now);
+        let ready = now + u64::from(self.spec.latency);
+        self.q.push_back(Slot { ready, item });
+        self.pushes_in_cycle += 1;
+        self.pushes += 1;
+        Ok(ready)
+    }
+
+    #[inline]
+    pub fn refuse(&mut self, now: u64) {
+        if self.refused_cycle != now {
+            self.refused_cycle = now;
+            self.refused_in_cycle = 0;
+        }
+        self.refused_in_cycle += 1;
+        self.refused += 1;
+    }
+
+    /// Closes the histogram at `end` (exclusive).
+    pub fn hist_until(&self, end: u64) -> Vec<u64> {
+        let mut h = self.hist.clone();
+        h[self.q.len()] += end.saturating_sub(self.hist_from);
+        h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn visibility_room_and_width() {
+        let mut f: Fifo<u32> = Fifo::new(FifoSpec::new("f", 3, 2, 2));
+        assert_eq!(f.room(0), 2, "width-limited");
+        assert_eq!(f.push(0, 10).unwrap(), 2);
+        assert_eq!(f.push(0, 11).unwrap(), 2);
+        let r = f.push(0, 12).unwrap_err();
+        assert_eq!((r.item, r.reason), (12, RefuseReason::WidthExhausted));
+        assert_eq!(f.room(1), 1, "capacity-limited");
+        assert_eq!(f.push(1, 12).unwrap(), 3);
+        assert_eq!(f.push(1, 13).unwrap_err().reason, RefuseReason::Full);
+        // Nothing visible before the latency has passed.
+        assert_eq!((f.visible(1), f.peek(1)), (0, None));
+        assert_eq!(f.next_arrival(1), Some(2));
+        assert_eq!(f.visible(2), 2);
+        assert_eq!(f.next_arrival(2), Some(3));
+        assert_eq!(f.pop(2), Some(10));
+        // The pop of cycle 2 does not free room before cycle 3.
+        assert_eq!(f.room(2), 0);
+        assert_eq!(f.push(2, 13).unwrap_err().reason, RefuseReason::Full);
+        assert_eq!(f.room(3), 1);
+        assert_eq!(f.pop(2), Some(11));
+        assert_eq!(f.pop(2), None, "item 12 visible at 3 only");
+        assert_eq!(f.pop(3), Some(12));
+        assert_eq!(f.next_arrival(3), None);
+        // End-of-cycle occupancy: c0:2 c1:3 c2:1 c3:0, then 0 until 5.
+        assert_eq!(f.hist_until(5), vec![2, 1, 1, 1]);
+        assert_eq!((f.pushes, f.pops, f.refused), (3, 3, 3));
+    }
+
+    #[test]
+    fn invalid_specs() {
+        assert!(FifoSpec::new("a", 1, 1, 1).validate().is_ok());
+        for s in [
+            FifoSpec::new("a", 0, 1, 1),
+            FifoSpec::new("a", 1, 0, 1),
+            FifoSpec::new("a", 1, 1, 0),
+            FifoSpec::new("a", MAX_CAPACITY + 1, 1, 1),
+        ] {
+            assert!(s.validate().is_err(), "{s:?}");
+        }
+    }
+}
