@@ -77,8 +77,10 @@ impl Camera {
             m: DMat4::IDENTITY,
         };
         let (world, screen) = cam.reference_points();
-        let mut c = solve_five_point(&world, &screen)
-            .ok_or(CameraError::Degenerate("five-point system is singular"))?;
+        let mut c = solve_five_point(&world, &screen).ok_or(CameraError::Degenerate(
+            "five-point system is singular (field of view, near/far ratio or eye position \
+                 too extreme for f64)",
+        ))?;
         // Homogeneous matrices are defined up to scale; pick the sign with w > 0 in front.
         let mid = eye + forward * (def.near + def.far) / 2.0;
         if (c * mid.extend(1.0)).w < 0.0 {
@@ -87,6 +89,11 @@ impl Camera {
         cam.c = c;
         cam.c_inv = c.inverse();
         cam.m = c * view.inverse();
+        if !(cam.c_inv.is_finite() && cam.m.is_finite()) {
+            return Err(CameraError::Degenerate(
+                "the projective transform is not invertible in f64 (camera too extreme)",
+            ));
+        }
         Ok(cam)
     }
 

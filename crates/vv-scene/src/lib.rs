@@ -181,7 +181,9 @@ impl Scene {
             }
             c += color * lc * (diffuse * ndl);
             let r = 2.0 * ndl * n - l;
-            let rv = r.dot(v).max(0.0);
+            // Clamped: rounding can put r·v a hair above 1, and 1.0000000000000002^shininess
+            // is infinite for a large (legal) shininess.
+            let rv = r.dot(v).clamp(0.0, 1.0);
             if specular > 0.0 && rv > 0.0 {
                 c += lc * (specular * rv.powf(shininess));
             }
@@ -241,28 +243,35 @@ impl Scene {
 
 /// Parses RON text into a [`SceneDef`], with RON's own position for syntax and type errors.
 pub fn parse_def(src: &str, file: &str) -> Result<SceneDef, SceneError> {
-    ron::Options::default()
-        .from_str::<SceneDef>(src)
-        .map_err(|e| {
-            let (mut line, mut col) = (e.position.line, e.position.col);
-            // RON reports an unknown field where it noticed it (often the next key); point at
-            // the field itself: its last occurrence as a key before that position.
-            if let ron::Error::NoSuchStructField { found, .. } = &e.code {
-                if let Some(pos) = last_key_before(src, found, line, col) {
-                    (line, col) = pos;
-                }
+    parse_ron(src, file)
+}
+
+/// Parses RON text into any config type, with RON's position for syntax and type errors and
+/// an unknown field pointed at where it is written (shared by the scene and arch loaders).
+pub fn parse_ron<T: serde::de::DeserializeOwned>(src: &str, file: &str) -> Result<T, SceneError> {
+    ron::Options::default().from_str::<T>(src).map_err(|e| {
+        let (mut line, mut col) = (e.position.line, e.position.col);
+        // RON reports an unknown field where it noticed it (often the next key); point at
+        // the field itself: its last occurrence as a key before that position.
+        if let ron::Error::NoSuchStructField { found, .. } = &e.code {
+            if let Some(pos) = last_key_before(src, found, line, col) {
+                (line, col) = pos;
             }
-            SceneError::Parse {
-                file: file.to_string(),
-                line,
-                col,
-                msg: e.code.to_string(),
-            }
-        })
+        }
+        SceneError::Parse {
+            file: file.to_string(),
+            line,
+            col,
+            msg: e.code.to_string(),
+        }
+    })
 }
 
 /// Line and column of the last `key:` before (line, col), outside comments and strings.
 fn last_key_before(src: &str, key: &str, line: usize, col: usize) -> Option<(usize, usize)> {
+    if key.is_empty() {
+        return None; // `find("")` matches everywhere: the scan below would never advance.
+    }
     let mut best = None;
     for (ln, text) in src.lines().enumerate().take(line) {
         let code = text.split("//").next().unwrap_or("");

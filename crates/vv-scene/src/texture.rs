@@ -130,7 +130,12 @@ impl Texture {
     /// Filtered colour at a world point and level of detail.
     pub fn sample(&self, x: DVec3, lod: f64) -> [f64; 3] {
         let uvw = self.coords(x);
-        let lod = lod.clamp(0.0, self.max_level() as f64);
+        // A NaN level (e.g. from a NaN LOD bias) would blend NaN into the colour: read level 0.
+        let lod = if lod.is_nan() {
+            0.0
+        } else {
+            lod.clamp(0.0, self.max_level() as f64)
+        };
         match self.filter {
             Filter::Nearest => self.nearest(lod.round() as usize, uvw),
             Filter::Bilinear => self.bilinear(lod.round() as usize, uvw),

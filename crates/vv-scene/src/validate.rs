@@ -63,13 +63,42 @@ fn positive(c: &Ctx, f: &str, v: f64) -> Result<(), Invalid> {
     }
 }
 
+/// Largest accepted colour component, Phong factor or density. Far beyond any meaningful
+/// value, and small enough that products of a few of them (colour × light × diffuse, colour ×
+/// density summed over 64 media) cannot overflow f64 and turn a pixel into inf or NaN.
+const MAX_FACTOR: f64 = 1e30;
+
 fn colour(c: &Ctx, f: &str, v: &[f64; 3]) -> Result<(), Invalid> {
     finite(c, f, v)?;
-    if v.iter().all(|&x| x >= 0.0) {
+    if !v.iter().all(|&x| x >= 0.0) {
+        c.fail_at(f, "colour components must be ≥ 0")
+    } else if !v.iter().all(|&x| x <= MAX_FACTOR) {
+        c.fail_at(f, format!("colour components must be ≤ {MAX_FACTOR:e}"))
+    } else {
+        Ok(())
+    }
+}
+
+/// ≥ 0 and ≤ [`MAX_FACTOR`].
+fn factor(c: &Ctx, f: &str, v: f64) -> Result<(), Invalid> {
+    nonneg(c, f, v)?;
+    if v <= MAX_FACTOR {
         Ok(())
     } else {
-        c.fail_at(f, "colour components must be ≥ 0")
+        c.fail_at(f, format!("must be ≤ {MAX_FACTOR:e}, got {v:e}"))
     }
+}
+
+/// A direction: non-zero, and with a length f64 can normalise (not over- or underflowing).
+fn direction(c: &Ctx, f: &str, v: &[f64; 3]) -> Result<(), Invalid> {
+    finite(c, f, v)?;
+    if DVec3::from(*v).length() == 0.0 {
+        return c.fail_at(f, "must not be the zero vector");
+    }
+    if DVec3::from(*v).try_normalize().is_none() {
+        return c.fail_at(f, "length is too large or too small to normalise in f64");
+    }
+    Ok(())
 }
 
 fn nonneg(c: &Ctx, f: &str, v: f64) -> Result<(), Invalid> {
@@ -107,12 +136,8 @@ fn shape(c: &mut Ctx, s: &ShapeDef) -> Result<(), Invalid> {
         }
         ShapeDef::Paraboloid { focal_length } => positive(c, "focal_length", *focal_length),
         ShapeDef::Plane { normal, offset } => {
-            finite(c, "normal", normal)?;
-            finite(c, "offset", &[*offset])?;
-            if DVec3::from(*normal).length() == 0.0 {
-                return c.fail_at("normal", "must not be the zero vector");
-            }
-            Ok(())
+            direction(c, "normal", normal)?;
+            finite(c, "offset", &[*offset])
         }
         ShapeDef::Raw { coefficients } => {
             finite(c, "coefficients", coefficients)?;
@@ -155,6 +180,12 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
             return c.fail_at("target", "target coincides with eye");
         }
         let fwd = DVec3::from(cam.target) - DVec3::from(cam.eye);
+        if fwd.try_normalize().is_none() {
+            return c.fail_at(
+                "target",
+                "target is too far from (or too near to) the eye to normalise the view direction in f64",
+            );
+        }
         if fwd
             .normalize()
             .cross(DVec3::from(cam.up).normalize_or_zero())
@@ -170,10 +201,7 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
         for (i, l) in def.lights.iter().enumerate() {
             c.idx(i, |c| match l {
                 LightDef::Directional { direction, color } => {
-                    finite(c, "direction", direction)?;
-                    if DVec3::from(*direction).length() == 0.0 {
-                        return c.fail_at("direction", "must not be the zero vector");
-                    }
+                    self::direction(c, "direction", direction)?;
                     colour(c, "color", color)
                 }
                 LightDef::Point { position, color } => {
@@ -189,7 +217,7 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
         for (i, t) in def.textures.iter().enumerate() {
             c.idx(i, |c| {
                 if names.contains(&t.name.as_str()) {
-                    return c.fail_at("name", format!("texture name `{}` is used twice", t.name));
+                    return c.fail_at("name", format!("texture name `{}` is used twice", t.name.escape_debug()));
                 }
                 names.push(&t.name);
                 transform(c, &t.transform)?;
@@ -266,9 +294,9 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
                         shininess,
                     } => {
                         colour(c, "color", color)?;
-                        nonneg(c, "ambient", *ambient)?;
-                        nonneg(c, "diffuse", *diffuse)?;
-                        nonneg(c, "specular", *specular)?;
+                        factor(c, "ambient", *ambient)?;
+                        factor(c, "diffuse", *diffuse)?;
+                        factor(c, "specular", *specular)?;
                         nonneg(c, "shininess", *shininess)
                     }
                     MaterialDef::Translucent {
@@ -278,10 +306,13 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
                         ..
                     } => {
                         colour(c, "color", color)?;
-                        nonneg(c, "density", *density)?;
+                        factor(c, "density", *density)?;
                         if let Some(t) = texture {
                             if !def.textures.iter().any(|d| &d.name == t) {
-                                return c.fail_at("texture", format!("no texture named `{t}`"));
+                                return c.fail_at(
+                                    "texture",
+                                    format!("no texture named `{}`", t.escape_debug()),
+                                );
                             }
                         }
                         Ok(())
@@ -306,7 +337,13 @@ fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid>
         };
         let img = match image::open(&path) {
             Ok(img) => img.to_rgb32f(),
-            Err(e) => return fail(format!("cannot read image {}: {e}", path.display())),
+            Err(e) => {
+                return fail(format!(
+                    "cannot read image {}: {}",
+                    path.display().to_string().escape_debug(),
+                    e.to_string().escape_debug()
+                ))
+            }
         };
         let (w, h) = img.dimensions();
         if !w.is_power_of_two()
@@ -316,6 +353,13 @@ fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid>
         {
             return fail(format!(
                 "image is {w}×{h}; sides must be powers of two ≤ {MAX_TEXTURE_SIDE}"
+            ));
+        }
+        if w as u64 * h as u64 * files.len() as u64 > MAX_TEXELS {
+            // Checked at the first layer, before the other layers are read into memory.
+            return fail(format!(
+                "{} layers of {w}×{h} are more than {MAX_TEXELS} texels",
+                files.len()
             ));
         }
         match dims {
@@ -346,15 +390,38 @@ fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid>
     })
 }
 
-fn perturbation(obj_m: &glam::DMat4, p: &PerturbationDef) -> Perturbation {
+/// The shape's quadric under `m`, or an error at `path` when f64 cannot hold it: the transform
+/// is singular to working precision, or a coefficient overflows or they all underflow (finite
+/// inputs such as a radius of 1e200 or a scale of 1e-300 do that).
+fn resolved_quadric(shape: &ShapeDef, m: &glam::DMat4, path: Vec<Seg>) -> Result<Quadric, Invalid> {
+    let q = Quadric::from_shape(shape).transformed(m);
+    match q {
+        Some(q)
+            if q.coefficients().iter().all(|k| k.is_finite())
+                && q.coefficients().iter().any(|&k| k != 0.0) =>
+        {
+            Ok(q)
+        }
+        _ => Err(Invalid {
+            path,
+            msg: "the shape under its transform is not representable in f64 (sizes or scale \
+                  factors too extreme)"
+                .into(),
+        }),
+    }
+}
+
+fn perturbation(
+    obj_m: &glam::DMat4,
+    p: &PerturbationDef,
+    path: Vec<Seg>,
+) -> Result<Perturbation, Invalid> {
     let m = *obj_m * transform_matrix(&p.transform);
-    Perturbation {
-        q: Quadric::from_shape(&p.shape)
-            .transformed(&m)
-            .expect("validated transforms have positive scale"),
+    Ok(Perturbation {
+        q: resolved_quadric(&p.shape, &m, path)?,
         amplitude: p.amplitude,
         centre: m.transform_point3(DVec3::ZERO),
-    }
+    })
 }
 
 pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
@@ -384,13 +451,29 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
             TextureSource::Images { files } => load_layers(&c, base, files)?,
         };
         c.path.clear();
-        textures.push(Texture::new(
+        let tex = Texture::new(
             t.name.clone(),
             transform_matrix(&t.transform),
             t.parameterization,
             t.filter,
             level,
-        ));
+        );
+        // A scale such as 1e-300 or 1e300 leaves no usable inverse or texel size in f64; the
+        // samples would be NaN.
+        let usable =
+            tex.world_to_tex.is_finite() && tex.texel_world.is_finite() && tex.texel_world > 0.0;
+        if !usable {
+            return Err(Invalid {
+                path: vec![
+                    Seg::Field("textures".into()),
+                    Seg::Index(i),
+                    Seg::Field("transform".into()),
+                ],
+                msg: "the texture transform is not invertible in f64 (scale factors too extreme)"
+                    .into(),
+            });
+        }
+        textures.push(tex);
     }
     let lights = def
         .lights
@@ -409,11 +492,15 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
     let objects = def
         .objects
         .iter()
-        .map(|o| {
+        .enumerate()
+        .map(|(i, o)| {
+            let at = |tail: &[Seg]| {
+                let mut p = vec![Seg::Field("objects".into()), Seg::Index(i)];
+                p.extend_from_slice(tail);
+                p
+            };
             let m = transform_matrix(&o.transform);
-            let base = Quadric::from_shape(&o.shape)
-                .transformed(&m)
-                .expect("validated transforms have positive scale");
+            let base = resolved_quadric(&o.shape, &m, at(&[Seg::Field("transform".into())]))?;
             let material = match &o.material {
                 MaterialDef::Opaque {
                     color,
@@ -442,20 +529,28 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
                     opacity: *opacity,
                 },
             };
-            Object {
+            Ok(Object {
                 name: o.name.clone(),
                 form: FreeForm {
                     base,
                     perturbations: o
                         .perturbations
                         .iter()
-                        .map(|p| perturbation(&m, p))
-                        .collect(),
+                        .enumerate()
+                        .map(|(k, p)| {
+                            let tail = [
+                                Seg::Field("perturbations".into()),
+                                Seg::Index(k),
+                                Seg::Field("transform".into()),
+                            ];
+                            perturbation(&m, p, at(&tail))
+                        })
+                        .collect::<Result<_, _>>()?,
                 },
                 material,
-            }
+            })
         })
-        .collect();
+        .collect::<Result<_, Invalid>>()?;
     Ok(Scene {
         background: DVec3::from(def.background),
         camera,

@@ -14,6 +14,10 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use vv_scene::{Frame, Material, Scene};
 
+/// The texel cap makes a ray's integration step at most this many times finer than the
+/// `min_steps` step.
+pub const MAX_STEP_REFINEMENT: f64 = 256.0;
+
 /// Sampling density of the ground truth.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -86,7 +90,11 @@ pub fn render(scene: &Scene, cfg: &TruthConfig) -> Render {
                     let k = dir_unnorm.length();
                     let dir = dir_unnorm / k;
                     let (t0, t1) = (d.near * k, d.far * k);
-                    let step = (ray_len * k / cfg.min_steps as f64).min(step_cap);
+                    let base = ray_len * k / cfg.min_steps.max(1) as f64;
+                    // The texel cap refines the step, but never past MAX_STEP_REFINEMENT times
+                    // the base step: a degenerate texture (scale 1e-300) would otherwise make
+                    // the march effectively endless.
+                    let step = base.min(step_cap).max(base / MAX_STEP_REFINEMENT);
                     trace(scene, cfg, eye, dir, t0, t1, step, &mut n).to_array()
                 })
                 .collect();

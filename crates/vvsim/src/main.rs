@@ -6,6 +6,7 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
+use vv_pipeline::ArchConfig;
 use vv_ref::GoldenConfig;
 use vv_scene::{Frame, Scene};
 use vv_truth::TruthConfig;
@@ -13,6 +14,8 @@ use vv_truth::TruthConfig;
 /// The built-in default scene (the paper's Figure 4), so `vvsim run` needs no file.
 const DEFAULT_SCENE: &str = include_str!("../../../configs/scenes/figure4.ron");
 const DEFAULT_SCENE_NAME: &str = "<built-in figure4.ron>";
+/// The built-in default architecture.
+const DEFAULT_ARCH_NAME: &str = "<built-in baseline.ron>";
 
 #[derive(Parser)]
 #[command(
@@ -31,6 +34,8 @@ enum Model {
     Float,
     /// The ground truth (world-space ray marching).
     Truth,
+    /// The bit-true functional model (fixed point, per the arch file).
+    Fixed,
 }
 
 #[derive(clap::Args, Clone)]
@@ -46,23 +51,25 @@ struct SceneArgs {
     height: Option<u32>,
 }
 
+/// Algorithm parameters. Each flag overrides the arch file's `algorithm` section (the
+/// built-in baseline's, equal to the golden model's defaults, when no --arch is given).
 #[derive(clap::Args, Clone)]
 struct GoldenArgs {
-    /// Depth resolution of the golden model: 2^BITS levels of screen depth.
-    #[arg(long, default_value_t = GoldenConfig::default().depth_bits)]
-    depth_bits: u32,
-    /// Transparency below which a pixel is done.
-    #[arg(long, default_value_t = GoldenConfig::default().epsilon)]
-    epsilon: f64,
+    /// Depth resolution: 2^BITS levels of screen depth [default: 12].
+    #[arg(long)]
+    depth_bits: Option<u32>,
+    /// Transparency below which a pixel is done [default: 0.00390625].
+    #[arg(long)]
+    epsilon: Option<f64>,
     /// Turn ε early termination off.
     #[arg(long)]
     no_early_termination: bool,
     /// Turn uniform segments off (subdivide translucent interiors to the finest level).
     #[arg(long)]
     no_uniform_segments: bool,
-    /// Level-of-detail bias of texture reads.
-    #[arg(long, default_value_t = 0.0)]
-    lod_bias: f64,
+    /// Level-of-detail bias of texture reads [default: 0].
+    #[arg(long)]
+    lod_bias: Option<f64>,
     /// Use one w per perturbation (at its centre) instead of bounding w over each node.
     #[arg(long)]
     w_centre: bool,
@@ -79,11 +86,20 @@ enum Cmd {
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
+        /// Architecture file (RON) of the fixed model; the built-in baseline when absent.
+        #[arg(long)]
+        arch: Option<PathBuf>,
         #[command(flatten)]
         golden: GoldenArgs,
     },
-    /// Validate a scene file: exit 0 when usable, 2 with a located message when not.
-    Check { file: PathBuf },
+    /// Validate a scene or arch file: exit 0 when usable, 2 with a located message when not.
+    /// A file is taken as an arch file with --arch, or when it has a `datapath:` key.
+    Check {
+        file: PathBuf,
+        /// Validate FILE as an architecture file.
+        #[arg(long)]
+        arch: bool,
+    },
     /// Compare two PNG images of the same size: PSNR, max/mean error, SSIM.
     Compare {
         a: PathBuf,
@@ -91,6 +107,10 @@ enum Cmd {
         /// Print JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Write an error heatmap PNG: per pixel the largest channel difference, black (0)
+        /// through red and yellow to white (16 or more 8-bit levels).
+        #[arg(long)]
+        heatmap: Option<PathBuf>,
     },
     /// The main job: render the scene with the float golden model and the ground truth into
     /// OUT, with the images, the resolved configuration and a report.
@@ -103,6 +123,9 @@ enum Cmd {
         /// Skip the (slow) ground truth.
         #[arg(long)]
         no_truth: bool,
+        /// Architecture file (RON) of the fixed model; the built-in baseline when absent.
+        #[arg(long)]
+        arch: Option<PathBuf>,
         #[command(flatten)]
         golden: GoldenArgs,
     },
@@ -141,20 +164,35 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             scene,
             model,
             out,
+            arch,
             golden,
-        } => render(&scene, model, &out, &golden),
-        Cmd::Check { file } => {
-            Scene::load(&file)?;
+        } => render(&scene, model, &out, arch.as_deref(), &golden),
+        Cmd::Check { file, arch } => {
+            let is_arch = arch
+                || std::fs::read_to_string(&file)
+                    .map(|s| looks_like_arch(&s))
+                    .unwrap_or(false);
+            if is_arch {
+                ArchConfig::load(&file)?;
+            } else {
+                Scene::load(&file)?;
+            }
             println!("{}: ok", file.display());
             Ok(())
         }
-        Cmd::Compare { a, b, json } => compare(&a, &b, json),
+        Cmd::Compare {
+            a,
+            b,
+            json,
+            heatmap,
+        } => compare(&a, &b, json, heatmap.as_deref()),
         Cmd::Run {
             scene,
             out,
             no_truth,
+            arch,
             golden,
-        } => run(&scene, &out, no_truth, &golden),
+        } => run(&scene, &out, no_truth, arch.as_deref(), &golden),
     }
 }
 
@@ -201,31 +239,67 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
     Ok(Scene::parse(&src, &name, &base, size)?)
 }
 
-fn golden_config(a: &GoldenArgs) -> Result<GoldenConfig, Fail> {
-    if a.depth_bits == 0 || a.depth_bits > 24 {
+/// Whether a config text is an arch file (it has a `datapath:` key outside comments).
+fn looks_like_arch(src: &str) -> bool {
+    src.lines().any(|l| {
+        let code = l.split("//").next().unwrap_or("");
+        code.trim_start().starts_with("datapath:") || code.contains("(datapath:")
+    })
+}
+
+/// The architecture: the file given, or the built-in baseline.
+fn load_arch(path: Option<&Path>) -> Result<(ArchConfig, String), Fail> {
+    match path {
+        Some(p) => Ok((ArchConfig::load(p)?, p.display().to_string())),
+        None => Ok((ArchConfig::baseline(), DEFAULT_ARCH_NAME.to_string())),
+    }
+}
+
+/// The algorithm parameters: `base` (an arch file's) overridden by the flags given.
+fn golden_config(base: GoldenConfig, a: &GoldenArgs) -> Result<GoldenConfig, Fail> {
+    let depth_bits = a.depth_bits.unwrap_or(base.depth_bits);
+    let epsilon = a.epsilon.unwrap_or(base.epsilon);
+    let lod_bias = a.lod_bias.unwrap_or(base.lod_bias);
+    if depth_bits == 0 || depth_bits > 24 {
         return Err(Fail(format!(
-            "--depth-bits {}: must be in 1..=24",
-            a.depth_bits
+            "--depth-bits {depth_bits}: must be in 1..=24"
         )));
     }
-    if !(a.epsilon.is_finite() && (0.0..1.0).contains(&a.epsilon)) {
-        return Err(Fail(format!("--epsilon {}: must be in [0, 1)", a.epsilon)));
+    if !(epsilon.is_finite() && (0.0..1.0).contains(&epsilon)) {
+        return Err(Fail(format!("--epsilon {epsilon}: must be in [0, 1)")));
     }
-    if !a.lod_bias.is_finite() {
+    if !lod_bias.is_finite() {
         return Err(Fail("--lod-bias must be finite".into()));
     }
     Ok(GoldenConfig {
-        depth_bits: a.depth_bits,
-        epsilon: a.epsilon,
-        early_termination: !a.no_early_termination,
-        uniform_segments: !a.no_uniform_segments,
-        lod_bias: a.lod_bias,
+        depth_bits,
+        epsilon,
+        early_termination: base.early_termination && !a.no_early_termination,
+        uniform_segments: base.uniform_segments && !a.no_uniform_segments,
+        lod_bias,
         w_mode: if a.w_centre {
             vv_ref::WMode::Centre
         } else {
-            vv_ref::WMode::Exact
+            base.w_mode
         },
     })
+}
+
+/// The arch with its algorithm section replaced by the resolved one, re-validated (a flag can
+/// make ε unrepresentable in the arch's transparency format).
+fn fixed_arch(arch: &ArchConfig, cfg: GoldenConfig) -> Result<ArchConfig, Fail> {
+    let a = ArchConfig {
+        datapath: arch.datapath,
+        algorithm: cfg,
+    };
+    a.validate().map_err(|e| {
+        Fail(format!(
+            "{}: {} (after command-line overrides)",
+            vv_scene::locate::path_string(&e.path),
+            e.msg
+        ))
+    })?;
+    Ok(a)
 }
 
 /// Refuses to write an output over the scene it was made from.
@@ -260,7 +334,13 @@ struct RenderReport<C: Serialize> {
     counters: C,
 }
 
-fn render(args: &SceneArgs, model: Model, out: &Path, g: &GoldenArgs) -> Result<(), Fail> {
+fn render(
+    args: &SceneArgs,
+    model: Model,
+    out: &Path,
+    arch_path: Option<&Path>,
+    g: &GoldenArgs,
+) -> Result<(), Fail> {
     if out.extension().and_then(|e| e.to_str()) != Some("png") {
         return Err(Fail(format!("--out {}: must end in .png", out.display())));
     }
@@ -268,8 +348,9 @@ fn render(args: &SceneArgs, model: Model, out: &Path, g: &GoldenArgs) -> Result<
     guard_output(out, &inputs)?;
     let json_path = out.with_extension("json");
     guard_output(&json_path, &inputs)?;
+    let (arch, arch_name) = load_arch(arch_path)?;
     let scene = load_scene(args)?;
-    let cfg = golden_config(g)?;
+    let cfg = golden_config(arch.algorithm, g)?;
     let name = args
         .scene
         .as_ref()
@@ -301,6 +382,32 @@ fn render(args: &SceneArgs, model: Model, out: &Path, g: &GoldenArgs) -> Result<
                 counters: r.counters,
             })?
         }
+        Model::Fixed => {
+            let arch = fixed_arch(&arch, cfg)?;
+            let r = vv_pipeline::render(&scene, &arch)?;
+            r.image.write_png(out)?;
+            #[derive(Serialize)]
+            struct FixedReport<'a> {
+                model: &'static str,
+                scene: String,
+                arch: String,
+                width: u32,
+                height: u32,
+                wall_s: f64,
+                counters: &'a vv_ref::Counters,
+                fixed_point: vv_pipeline::functional::FixedPointSummary,
+            }
+            serde_json::to_string_pretty(&FixedReport {
+                model: "fixed",
+                scene: name,
+                arch: arch_name,
+                width: w,
+                height: h,
+                wall_s: start.elapsed().as_secs_f64(),
+                counters: &r.counters,
+                fixed_point: r.summary(),
+            })?
+        }
     };
     write_atomic(&json_path, &json)?;
     println!("wrote {} and {}", out.display(), json_path.display());
@@ -313,7 +420,31 @@ fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
         .to_rgb8())
 }
 
-fn compare(a: &Path, b: &Path, json: bool) -> Result<(), Fail> {
+/// Per pixel, the largest channel difference of two 8-bit RGB images, colour-mapped:
+/// black (0) → red → yellow → white (16 levels or more).
+fn heatmap_rgb(a: &[u8], b: &[u8]) -> Vec<u8> {
+    a.chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .flat_map(|(p, q)| {
+            let d = (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0);
+            let t = (d as f64 / 16.0).min(1.0);
+            let ramp = |lo: f64| (((t - lo) * 3.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+            [ramp(0.0), ramp(1.0 / 3.0), ramp(2.0 / 3.0)]
+        })
+        .collect()
+}
+
+fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> Result<(), Fail> {
+    let img = image::RgbImage::from_raw(w, h, heatmap_rgb(a, b))
+        .ok_or_else(|| Fail("heatmap size mismatch".into()))?;
+    let tmp = vv_scene::frame::tmp_path(path);
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+fn compare(a: &Path, b: &Path, json: bool, heatmap: Option<&Path>) -> Result<(), Fail> {
     let (ia, ib) = (read_png(a)?, read_png(b)?);
     if ia.dimensions() != ib.dimensions() {
         return Err(Fail(format!(
@@ -332,6 +463,16 @@ fn compare(a: &Path, b: &Path, json: bool) -> Result<(), Fail> {
         ia.width() as usize,
         ia.height() as usize,
     );
+    if let Some(hm) = heatmap {
+        if hm.extension().and_then(|e| e.to_str()) != Some("png") {
+            return Err(Fail(format!(
+                "--heatmap {}: must end in .png",
+                hm.display()
+            )));
+        }
+        guard_output(hm, &[a, b])?;
+        write_heatmap(hm, ia.as_raw(), ib.as_raw(), ia.width(), ia.height())?;
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&e)?);
     } else {
@@ -364,36 +505,69 @@ struct RunReport {
     height: u32,
     pixels: u64,
     golden: GoldenConfig,
+    arch: String,
     float: vv_ref::Counters,
+    fixed: vv_ref::Counters,
     truth: Option<vv_truth::Counters>,
     error: ErrorReport,
+    fixed_point: vv_pipeline::functional::FixedPointSummary,
     host: Host,
 }
 
 #[derive(Serialize)]
 struct ErrorReport {
     float_vs_truth: Option<vv_report::ImageError>,
+    fixed_vs_float: vv_report::ImageError,
 }
 
 #[derive(Serialize)]
 struct Host {
     wall_s: f64,
     float_s: f64,
+    fixed_s: f64,
     truth_s: Option<f64>,
 }
 
-fn run(args: &SceneArgs, out: &Path, no_truth: bool, g: &GoldenArgs) -> Result<(), Fail> {
+fn run(
+    args: &SceneArgs,
+    out: &Path,
+    no_truth: bool,
+    arch_path: Option<&Path>,
+    g: &GoldenArgs,
+) -> Result<(), Fail> {
+    let (arch, arch_name) = load_arch(arch_path)?;
     let scene = load_scene(args)?;
-    let cfg = golden_config(g)?;
+    let cfg = golden_config(arch.algorithm, g)?;
+    let arch = fixed_arch(&arch, cfg)?;
     std::fs::create_dir_all(out).map_err(|e| Fail(format!("{}: {e}", out.display())))?;
-    let inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
-    for f in ["float.png", "truth.png", "config.ron", "report.json"] {
+    let mut inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
+    inputs.extend(arch_path);
+    for f in [
+        "float.png",
+        "fixed.png",
+        "error.png",
+        "truth.png",
+        "config.ron",
+        "report.json",
+    ] {
         guard_output(&out.join(f), &inputs)?;
     }
     let start = Instant::now();
     let float = vv_ref::render(&scene, &cfg);
     let float_s = start.elapsed().as_secs_f64();
     float.image.write_png(&out.join("float.png"))?;
+    let t0 = Instant::now();
+    let fixed = vv_pipeline::render(&scene, &arch)?;
+    let fixed_s = t0.elapsed().as_secs_f64();
+    fixed.image.write_png(&out.join("fixed.png"))?;
+    let (fa, fb) = (float.image.to_rgb8(), fixed.image.to_rgb8());
+    write_heatmap(
+        &out.join("error.png"),
+        &fa,
+        &fb,
+        scene.camera.width,
+        scene.camera.height,
+    )?;
     let (truth, truth_s) = if no_truth {
         (None, None)
     } else {
@@ -407,12 +581,14 @@ fn run(args: &SceneArgs, out: &Path, no_truth: bool, g: &GoldenArgs) -> Result<(
     struct Resolved<'a> {
         scene: &'a vv_scene::SceneDef,
         golden: &'a GoldenConfig,
+        arch: &'a ArchConfig,
         truth: TruthConfig,
     }
     let resolved = ron::ser::to_string_pretty(
         &Resolved {
             scene: &scene.def,
             golden: &cfg,
+            arch: &arch,
             truth: TruthConfig::default(),
         },
         ron::ser::PrettyConfig::default(),
@@ -428,16 +604,21 @@ fn run(args: &SceneArgs, out: &Path, no_truth: bool, g: &GoldenArgs) -> Result<(
         height: scene.camera.height,
         pixels: scene.camera.width as u64 * scene.camera.height as u64,
         golden: cfg,
+        arch: arch_name,
         error: ErrorReport {
             float_vs_truth: truth
                 .as_ref()
                 .map(|t| error_between(&t.image, &float.image)),
+            fixed_vs_float: error_between(&float.image, &fixed.image),
         },
+        fixed_point: fixed.summary(),
+        fixed: fixed.counters.clone(),
         float: float.counters.clone(),
         truth: truth.as_ref().map(|t| t.counters.clone()),
         host: Host {
             wall_s: start.elapsed().as_secs_f64(),
             float_s,
+            fixed_s,
             truth_s,
         },
     };
@@ -453,6 +634,15 @@ fn run(args: &SceneArgs, out: &Path, no_truth: bool, g: &GoldenArgs) -> Result<(
     println!(
         "float      {:.3} s, {} node tests",
         float_s, float.counters.tests
+    );
+    let e = report.error.fixed_vs_float;
+    println!(
+        "fixed      {:.3} s, {} node tests, {} overflows ({})",
+        fixed_s, fixed.counters.tests, report.fixed_point.overflows, report.arch
+    );
+    println!(
+        "fixed↔float  PSNR {:.2} dB, max {}, SSIM {:.4}",
+        e.psnr_db, e.max_abs, e.ssim
     );
     if let (Some(t), Some(s), Some(e)) = (&truth, truth_s, report.error.float_vs_truth) {
         println!(

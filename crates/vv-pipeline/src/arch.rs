@@ -1,0 +1,355 @@
+//! The architecture config: what a hardware architect edits to explore word lengths.
+//!
+//! A file is `ArchConfig { datapath, algorithm }`; later work adds cycle-model sections
+//! (lanes, FIFOs, caches) beside them, so every section is its own struct and unknown keys
+//! are rejected everywhere (a misspelt key must never silently keep a default).
+//!
+//! Formats are read *unvalidated* (through a serde mirror of `QFormat`) and checked here,
+//! so that a bad width is reported with its field path and line, exactly like a bad scene
+//! field, through `vv_scene::locate_error`. A format that cannot hold what its datapath must
+//! hold (1.0 in the transparency word, ε above zero, an integer bit in the coefficients) is
+//! an error at load time rather than a picture that is silently wrong.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use vv_fixed::lut::LutConfig;
+use vv_fixed::{Overflow, QFormat, Rounding};
+use vv_ref::GoldenConfig;
+use vv_scene::{Invalid, SceneError, Seg};
+
+/// The shipped baseline (visually lossless) architecture, the default of the CLI.
+pub const BASELINE_RON: &str = include_str!("../../../configs/arch/baseline.ron");
+/// The shipped narrow (visibly lossy) architecture.
+pub const NARROW_RON: &str = include_str!("../../../configs/arch/narrow.ron");
+
+/// Serde mirror of `QFormat` that skips its validating `TryFrom`, so that validation can
+/// name the field.
+#[derive(Serialize, Deserialize)]
+#[serde(remote = "QFormat", deny_unknown_fields)]
+struct QFormatUnchecked {
+    total_bits: u8,
+    frac_bits: i8,
+    signed: bool,
+    rounding: Rounding,
+    overflow: Overflow,
+}
+
+/// A whole arch file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArchConfig {
+    pub datapath: DatapathConfig,
+    /// Algorithm parameters shared with the float golden model.
+    #[serde(default)]
+    pub algorithm: GoldenConfig,
+}
+
+/// Word lengths and function units of the pipeline's datapaths (docs/FIXED_POINT.md,
+/// "Datapaths of the pipeline", says what each holds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatapathConfig {
+    /// Local quadric coefficients A, b, c (block floating point: the raw word is what counts).
+    #[serde(with = "QFormatUnchecked")]
+    pub coeff: QFormat,
+    /// Headroom kept above the largest coefficient by renormalisation (bits).
+    pub coeff_guard_bits: u8,
+    /// Per-node renormalisation (block floating point) of the coefficients.
+    pub renormalise: bool,
+    /// Mantissas of the perturbation unit: max(q,0)³ and fᵢ·w⁴ as m·2^e, m ∈ [½, 1).
+    #[serde(with = "QFormatUnchecked")]
+    pub pert: QFormat,
+    /// Eye depth d (eq. 4), its numerator and denominator, and the segment length ΔZ.
+    #[serde(with = "QFormatUnchecked")]
+    pub depth: QFormat,
+    /// Output of the reciprocal unit (1 / denominator of eq. 4).
+    #[serde(with = "QFormatUnchecked")]
+    pub recip: QFormat,
+    pub recip_lut: LutConfig,
+    /// Extinction σ₂ = σ / ln 2 per world unit.
+    #[serde(with = "QFormatUnchecked")]
+    pub sigma: QFormat,
+    /// Exponent ΔZ·σ₂ fed (negated) to the exp2 unit.
+    #[serde(with = "QFormatUnchecked")]
+    pub exp_arg: QFormat,
+    pub exp2_lut: LutConfig,
+    /// Transparency T and a segment's 2^(−ΔZ·σ₂).
+    #[serde(with = "QFormatUnchecked")]
+    pub transparency: QFormat,
+    /// Segment opacity P = 1 − 2^(−ΔZ·σ₂).
+    #[serde(with = "QFormatUnchecked")]
+    pub opacity: QFormat,
+    /// Colours: medium and shaded colours, the products colour·P·T and the accumulator C.
+    #[serde(with = "QFormatUnchecked")]
+    pub colour: QFormat,
+    /// Texture coordinates (u, v, w) ∈ [0, 1).
+    #[serde(with = "QFormatUnchecked")]
+    pub texcoord: QFormat,
+    /// Level of detail (its fraction is the trilinear blend weight).
+    #[serde(with = "QFormatUnchecked")]
+    pub lod: QFormat,
+    /// Texels of the MIP pyramid and the filtered texture value.
+    #[serde(with = "QFormatUnchecked")]
+    pub texel: QFormat,
+    /// Bilinear / trilinear filter weights.
+    #[serde(with = "QFormatUnchecked")]
+    pub weight: QFormat,
+}
+
+impl ArchConfig {
+    /// The built-in baseline.
+    pub fn baseline() -> ArchConfig {
+        ArchConfig::parse(BASELINE_RON, "<built-in baseline.ron>")
+            .expect("the shipped baseline.ron is valid (tested)")
+    }
+
+    /// The shipped narrow architecture.
+    pub fn narrow() -> ArchConfig {
+        ArchConfig::parse(NARROW_RON, "<built-in narrow.ron>")
+            .expect("the shipped narrow.ron is valid (tested)")
+    }
+
+    /// Reads, parses and validates an arch file.
+    pub fn load(path: &Path) -> Result<ArchConfig, SceneError> {
+        let file = path.display().to_string();
+        let src = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            msg: e.to_string(),
+        })?;
+        ArchConfig::parse(&src, &file)
+    }
+
+    /// Parses and validates arch text; `file` names it in errors.
+    pub fn parse(src: &str, file: &str) -> Result<ArchConfig, SceneError> {
+        let cfg: ArchConfig = vv_scene::parse_ron(src, file)?;
+        cfg.validate()
+            .map_err(|e| vv_scene::locate_error(src, file, e))?;
+        Ok(cfg)
+    }
+
+    /// Checks every field; the error carries the field path.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let d = &self.datapath;
+        let fail = |path: &[&str], msg: String| {
+            Err(Invalid {
+                path: path.iter().map(|s| Seg::Field(s.to_string())).collect(),
+                msg,
+            })
+        };
+        let formats: [(&str, &QFormat); 13] = [
+            ("coeff", &d.coeff),
+            ("pert", &d.pert),
+            ("depth", &d.depth),
+            ("recip", &d.recip),
+            ("sigma", &d.sigma),
+            ("exp_arg", &d.exp_arg),
+            ("transparency", &d.transparency),
+            ("opacity", &d.opacity),
+            ("colour", &d.colour),
+            ("texcoord", &d.texcoord),
+            ("lod", &d.lod),
+            ("texel", &d.texel),
+            ("weight", &d.weight),
+        ];
+        for (name, f) in formats {
+            if let Err(e) = f.validate() {
+                let field = if matches!(e, vv_fixed::FormatError::TotalBits(_)) {
+                    "total_bits"
+                } else {
+                    "frac_bits"
+                };
+                return fail(&["datapath", name, field], e.to_string());
+            }
+        }
+        let c = &d.coeff;
+        if !c.signed {
+            return fail(
+                &["datapath", "coeff", "signed"],
+                "quadric coefficients are signed".into(),
+            );
+        }
+        if c.total_bits > 48 {
+            return fail(
+                &["datapath", "coeff", "total_bits"],
+                format!("{} exceeds 48 (the evaluator model's limit)", c.total_bits),
+            );
+        }
+        if c.int_bits() < 1 {
+            return fail(
+                &["datapath", "coeff", "frac_bits"],
+                format!(
+                    "the coefficient format has {} integer bits; at least 1 is needed",
+                    c.int_bits()
+                ),
+            );
+        }
+        if d.coeff_guard_bits < 2 || d.coeff_guard_bits as i32 + 6 > c.total_bits as i32 {
+            return fail(
+                &["datapath", "coeff_guard_bits"],
+                format!(
+                    "{} must be in 2..={} (the coefficient word needs 6 bits besides the guard)",
+                    d.coeff_guard_bits,
+                    c.total_bits.saturating_sub(6).max(2)
+                ),
+            );
+        }
+        let p = &d.pert;
+        if !(4..=30).contains(&p.frac_bits) || p.int_bits() < 0 {
+            return fail(
+                &["datapath", "pert", "frac_bits"],
+                format!(
+                    "perturbation mantissas in [1/2, 1) need 4..=30 fraction bits and no negative integer bits (got frac_bits {}, {} integer bits)",
+                    p.frac_bits,
+                    p.int_bits()
+                ),
+            );
+        }
+        for (name, f) in [("depth", &d.depth), ("exp_arg", &d.exp_arg)] {
+            if !f.signed {
+                return fail(&["datapath", name, "signed"], format!("{name} is signed"));
+            }
+        }
+        for (name, f) in [
+            ("depth", &d.depth),
+            ("recip", &d.recip),
+            ("sigma", &d.sigma),
+            ("exp_arg", &d.exp_arg),
+        ] {
+            if f.int_bits() < 1 {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!("{name} needs at least 1 integer bit (has {})", f.int_bits()),
+                );
+            }
+        }
+        for (name, f) in [
+            ("transparency", &d.transparency),
+            ("opacity", &d.opacity),
+            ("colour", &d.colour),
+            ("texel", &d.texel),
+            ("weight", &d.weight),
+        ] {
+            if f.max_value() < 1.0 {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!(
+                        "{name} must hold 1.0 (its largest value is {})",
+                        f.max_value()
+                    ),
+                );
+            }
+            if f.frac_bits < 1 {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!("{name} needs fraction bits (has {})", f.frac_bits),
+                );
+            }
+        }
+        if d.texcoord.frac_bits < 1 || d.texcoord.int_bits() < 0 {
+            return fail(
+                &["datapath", "texcoord", "frac_bits"],
+                "texture coordinates in [0, 1) need fraction bits and no negative integer bits"
+                    .into(),
+            );
+        }
+        if d.lod.max_value() < 16.0 || d.lod.frac_bits < 0 {
+            return fail(
+                &["datapath", "lod", "frac_bits"],
+                format!(
+                    "the level of detail must reach 16 (largest value {}) with frac_bits >= 0",
+                    d.lod.max_value()
+                ),
+            );
+        }
+        if let Err(e) = d.recip_lut.validate(true) {
+            return fail(&["datapath", "recip_lut"], e.to_string());
+        }
+        if let Err(e) = d.exp2_lut.validate(false) {
+            return fail(&["datapath", "exp2_lut"], e.to_string());
+        }
+        let a = &self.algorithm;
+        if a.depth_bits == 0 || a.depth_bits > 24 {
+            return fail(
+                &["algorithm", "depth_bits"],
+                format!("{} must be in 1..=24", a.depth_bits),
+            );
+        }
+        if !a.epsilon.is_finite() || a.epsilon <= 0.0 || a.epsilon >= 1.0 {
+            return fail(
+                &["algorithm", "epsilon"],
+                format!("{} must be in (0, 1)", a.epsilon),
+            );
+        }
+        let res = d.transparency.resolution();
+        if a.epsilon < res {
+            return fail(
+                &["algorithm", "epsilon"],
+                format!(
+                    "ε = {} is not representable in the transparency format (resolution {res}); widen datapath.transparency.frac_bits or raise ε",
+                    a.epsilon
+                ),
+            );
+        }
+        if !a.lod_bias.is_finite() {
+            return fail(&["algorithm", "lod_bias"], "must be finite".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_archs_are_valid_and_ordered() {
+        let b = ArchConfig::baseline();
+        let n = ArchConfig::narrow();
+        assert!(b.datapath.coeff.total_bits > n.datapath.coeff.total_bits);
+        assert!(b.datapath.transparency.frac_bits > n.datapath.transparency.frac_bits);
+        assert_eq!(b.algorithm.depth_bits, GoldenConfig::default().depth_bits);
+    }
+
+    fn with(edit: &str, by: &str) -> Result<ArchConfig, SceneError> {
+        assert!(BASELINE_RON.contains(edit), "{edit}");
+        ArchConfig::parse(&BASELINE_RON.replacen(edit, by, 1), "t.ron")
+    }
+
+    #[test]
+    fn errors_name_line_and_field() {
+        let e = with("renormalise: true", "renormalise: true, colour_bits: 3")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.ron:") && e.contains("colour_bits"), "{e}");
+        let e = with("epsilon: 0.00390625", "epsilon: 1e-9")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("algorithm.epsilon") && e.contains("not representable"),
+            "{e}"
+        );
+        let line = BASELINE_RON
+            .lines()
+            .position(|l| l.contains("epsilon:"))
+            .unwrap()
+            + 1;
+        assert!(e.starts_with(&format!("t.ron:{line}:")), "{e}");
+        let e = with(
+            "coeff: (total_bits: 32, frac_bits: 16",
+            "coeff: (total_bits: 0, frac_bits: 16",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("datapath.coeff.total_bits"), "{e}");
+        let e = with(
+            "coeff: (total_bits: 32, frac_bits: 16",
+            "coeff: (total_bits: 32, frac_bits: 31",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("datapath.coeff.frac_bits") && e.contains("integer bit"),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,267 @@
+//! The opacity accumulator: segment length from screen depths (eq. 4) through the reciprocal
+//! unit, segment transparency 2^(−ΔZ·σ₂) through the exp2 unit (σ₂ = σ/ln 2, so no ln
+//! anywhere), front-to-back blending C += colour·P·T, T *= 1 − P, and the ε test.
+//!
+//! Why the segment's own transparency is kept instead of P: T·(1 − P) with P rounded in the
+//! opacity word and T in the transparency word would let T creep up by an ulp; multiplying
+//! T by the exp2 output (clamped to ≤ 1) can only keep or lower it, so T is monotone by
+//! construction, which the early termination relies on.
+//!
+//! Why the depth map is normalised at setup: the homogeneous eye → screen matrix is defined
+//! up to scale (the five-point solver picks one); dividing numerator and denominator of
+//! d(sz) = (M_tt·sz − M_zt)/(M_zz − M_tz·sz) by the denominator's largest magnitude changes
+//! no depth and puts the reciprocal's input in (0, 1].
+
+use super::{counted, quant, Units};
+use vv_fixed::lut::FunctionUnit;
+use vv_fixed::{arith, EventSink, QFormat};
+use vv_scene::Camera;
+
+/// The linear-fractional depth map of eq. (4) as raw depth words:
+/// d(sz) = (tt·sz − zt) / (zz − tz·sz).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DepthMap {
+    pub tt: i128,
+    pub zt: i128,
+    pub zz: i128,
+    pub tz: i128,
+}
+
+/// Setup (host, f64): the depth map of the camera, normalised and quantised.
+pub fn depth_map<S: EventSink>(cam: &Camera, u: &Units, sink: &mut S) -> DepthMap {
+    let m = &cam.m;
+    let (mzz, mzt, mtz, mtt) = (m.z_axis.z, m.w_axis.z, m.z_axis.w, m.w_axis.w);
+    let s = mzz.abs().max((mzz - mtz).abs());
+    let s = if s > 0.0 && s.is_finite() { s } else { 1.0 };
+    let q = |v: f64, sink: &mut S| quant(&u.depth, v / s, sink);
+    DepthMap {
+        tt: q(mtt, sink),
+        zt: q(mzt, sink),
+        zz: q(mzz, sink),
+        tz: q(mtz, sink),
+    }
+}
+
+/// Setup (host, f64): 1 / cos of the pixel ray's angle to the view axis, in the depth format.
+pub fn inv_cos<S: EventSink>(cam: &Camera, sx: f64, sy: f64, u: &Units, sink: &mut S) -> i128 {
+    quant(&u.depth, 1.0 / cam.ray_cos(sx, sy), sink)
+}
+
+/// Eye depth at screen depth sz = z2 / 2^(depth_bits + 1) (z2 counts half grid steps, so the
+/// node centre is exact): numerator and denominator by multiply-add, the reciprocal unit,
+/// one multiply.
+pub fn eye_depth<S: EventSink>(
+    map: &DepthMap,
+    z2: u64,
+    depth_bits: u32,
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
+    let d = &u.depth;
+    let f = d.fmt;
+    let szf = QFormat::signed(64, (depth_bits + 1) as i8);
+    let sz = z2 as i128;
+    let a = counted(d, arith::mul(map.tt, &f, sz, &szf, &f), sink);
+    let num = counted(d, arith::sub(a, &f, map.zt, &f, &f), sink);
+    let b = counted(d, arith::mul(map.tz, &f, sz, &szf, &f), sink);
+    let den = counted(d, arith::sub(map.zz, &f, b, &f, &f), sink);
+    let (r, st) = u.recip_unit.eval_raw(den);
+    u.recip.count(st, sink);
+    counted(d, arith::mul(num, &f, r, &u.recip.fmt, &f), sink)
+}
+
+/// World length of a segment between eye depths `d0` and `d1` along a ray with 1/cos `ic`.
+pub fn segment_length<S: EventSink>(d0: i128, d1: i128, ic: i128, u: &Units, sink: &mut S) -> i128 {
+    let f = u.depth.fmt;
+    let dd = counted(&u.depth, arith::sub(d1, &f, d0, &f, &f), sink);
+    let dd = dd.max(0);
+    counted(&u.depth, arith::mul(dd, &f, ic, &f, &f), sink)
+}
+
+/// σ₂ = σ / ln 2 of a medium (σ: extinction per world unit), into the sigma format.
+pub fn sigma2<S: EventSink>(sigma: f64, u: &Units, sink: &mut S) -> i128 {
+    quant(&u.sigma, (sigma / std::f64::consts::LN_2).max(0.0), sink)
+}
+
+/// A segment's transparency 2^(−ΔZ·σ₂) in the transparency format, clamped to ≤ 1.
+pub fn segment_transparency<S: EventSink>(
+    len: i128,
+    sigma2: i128,
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
+    let e = u.exp_arg.fmt;
+    let x = counted(
+        &u.exp_arg,
+        arith::mul(len, &u.depth.fmt, sigma2, &u.sigma.fmt, &e),
+        sink,
+    );
+    let nx = counted(&u.exp_arg, arith::neg(x.max(0), &e, &e), sink);
+    let (t, st) = u.exp2_unit.eval_raw(nx);
+    u.transparency.count(st, sink);
+    t.min(one(&u.transparency.fmt))
+}
+
+fn one(f: &QFormat) -> i128 {
+    1i128 << f.frac_bits.max(0)
+}
+
+/// One pixel's accumulator state: transparency T and colour C, raw words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pixel {
+    pub t: i128,
+    pub c: [i128; 3],
+}
+
+impl Pixel {
+    /// T = 1, C = 0.
+    pub fn new(u: &Units) -> Pixel {
+        Pixel {
+            t: one(&u.transparency.fmt),
+            c: [0; 3],
+        }
+    }
+}
+
+/// Front-to-back blending of a segment with transparency `tseg` and colour `colour` (raw
+/// colour words): P = 1 − tseg, C += colour·(P·T), T *= tseg.
+pub fn accumulate<S: EventSink>(
+    px: &mut Pixel,
+    colour: [i128; 3],
+    tseg: i128,
+    u: &Units,
+    sink: &mut S,
+) {
+    let tf = u.transparency.fmt;
+    let of = u.opacity.fmt;
+    let cf = u.colour.fmt;
+    let p = counted(&u.opacity, arith::sub(one(&tf), &tf, tseg, &tf, &of), sink);
+    let w = counted(&u.opacity, arith::mul(p, &of, px.t, &tf, &of), sink);
+    for k in 0..3 {
+        let add = counted(&u.colour, arith::mul(colour[k], &cf, w, &of, &cf), sink);
+        px.c[k] = counted(&u.colour, arith::add(px.c[k], &cf, add, &cf, &cf), sink);
+    }
+    let t = counted(&u.transparency, arith::mul(px.t, &tf, tseg, &tf, &tf), sink);
+    px.t = t.min(px.t);
+}
+
+/// An opaque hit: C += colour·T, T = 0.
+pub fn hit<S: EventSink>(px: &mut Pixel, colour: [i128; 3], u: &Units, sink: &mut S) {
+    let cf = u.colour.fmt;
+    let tf = u.transparency.fmt;
+    for k in 0..3 {
+        let add = counted(&u.colour, arith::mul(colour[k], &cf, px.t, &tf, &cf), sink);
+        px.c[k] = counted(&u.colour, arith::add(px.c[k], &cf, add, &cf, &cf), sink);
+    }
+    px.t = 0;
+}
+
+/// ε quantised into the transparency format (validated non-zero by the arch loader).
+pub fn epsilon_raw(epsilon: f64, u: &Units) -> i128 {
+    u.transparency
+        .fmt
+        .from_f64(epsilon)
+        .map(|(r, _)| r)
+        .unwrap_or(1)
+}
+
+/// The ε test: is the pixel done?
+pub fn below_epsilon(px: &Pixel, eps_raw: i128) -> bool {
+    px.t < eps_raw
+}
+
+/// The end of a pixel: C + background·T, as linear RGB.
+pub fn resolve<S: EventSink>(
+    px: &Pixel,
+    background: [i128; 3],
+    u: &Units,
+    sink: &mut S,
+) -> [f64; 3] {
+    let cf = u.colour.fmt;
+    let tf = u.transparency.fmt;
+    let mut out = [0.0; 3];
+    for k in 0..3 {
+        let add = counted(
+            &u.colour,
+            arith::mul(background[k], &cf, px.t, &tf, &cf),
+            sink,
+        );
+        let c = counted(&u.colour, arith::add(px.c[k], &cf, add, &cf, &cf), sink);
+        out[k] = cf.to_f64(c);
+    }
+    out
+}
+
+/// A colour (linear RGB) into the colour format.
+pub fn colour<S: EventSink>(c: [f64; 3], u: &Units, sink: &mut S) -> [i128; 3] {
+    c.map(|v| quant(&u.colour, v.max(0.0), sink))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arch::ArchConfig;
+    use proptest::prelude::*;
+    use vv_fixed::DatapathRegistry;
+
+    proptest! {
+        /// T never increases and stays in [0, 1]; C stays within [0, (1 − T)·max colour]
+        /// up to a few ulps per segment, for any segment sequence, at both shipped archs.
+        #[test]
+        fn accumulation_invariants(segs in prop::collection::vec((0.0f64..20.0, 0.0f64..3.0, 0.0f64..1.0), 1..60),
+                                   narrow in any::<bool>()) {
+            let arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            let mut reg = DatapathRegistry::new();
+            let u = Units::new(&arch.datapath, &mut reg).unwrap();
+            let mut px = Pixel::new(&u);
+            let one_t = px.t;
+            let cres = u.colour.fmt.resolution();
+            for (n, &(sigma, len, g)) in segs.iter().enumerate() {
+                let before = px.t;
+                let s2 = sigma2(sigma, &u, &mut reg);
+                let l = quant(&u.depth, len, &mut reg);
+                let ts = segment_transparency(l, s2, &u, &mut reg);
+                prop_assert!((0..=one_t).contains(&ts));
+                accumulate(&mut px, colour([g; 3], &u, &mut reg), ts, &u, &mut reg);
+                prop_assert!(px.t <= before && px.t >= 0 && px.t <= one_t);
+                let t = u.transparency.fmt.to_f64(px.t);
+                for k in 0..3 {
+                    let c = u.colour.fmt.to_f64(px.c[k]);
+                    prop_assert!(c >= 0.0);
+                    prop_assert!(c <= (1.0 - t) + 4.0 * (n + 1) as f64 * cres, "C {c} vs 1 − T {}", 1.0 - t);
+                }
+            }
+            let counts = reg.counters(u.colour.id).unwrap();
+            prop_assert_eq!(counts.overflows, 0);
+        }
+    }
+
+    #[test]
+    fn depth_and_length_match_the_camera() {
+        let src = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../configs/scenes/sphere.ron"
+        ))
+        .unwrap();
+        let scene = vv_scene::Scene::parse(&src, "s", std::path::Path::new(""), None).unwrap();
+        let cam = &scene.camera;
+        let arch = ArchConfig::baseline();
+        let mut reg = DatapathRegistry::new();
+        let u = Units::new(&arch.datapath, &mut reg).unwrap();
+        let map = depth_map(cam, &u, &mut reg);
+        let bits = 12;
+        for z2 in [0u64, 1000, 4096, 8191] {
+            let sz = z2 as f64 / 8192.0;
+            let d = u.depth.fmt.to_f64(eye_depth(&map, z2, bits, &u, &mut reg));
+            let want = cam.depth_of_sz(sz);
+            assert!((d - want).abs() < 1e-3 * want, "sz {sz}: {d} vs {want}");
+        }
+        let ic = inv_cos(cam, 10.5, 20.5, &u, &mut reg);
+        let d0 = eye_depth(&map, 2000, bits, &u, &mut reg);
+        let d1 = eye_depth(&map, 3000, bits, &u, &mut reg);
+        let len = u.depth.fmt.to_f64(segment_length(d0, d1, ic, &u, &mut reg));
+        let want = cam.segment_length(10.5, 20.5, 2000.0 / 8192.0, 3000.0 / 8192.0);
+        assert!((len - want).abs() < 1e-3 * want.max(1.0), "{len} vs {want}");
+        assert_eq!(reg.iter().map(|(_, _, c)| c.overflows).sum::<u64>(), 0);
+    }
+}

@@ -1,0 +1,592 @@
+//! The free-form evaluator: local quadrics in fixed point, their child updates by shifts and
+//! adds, the interval test and the free form's range with perturbations.
+//!
+//! Why block floating point: going down one level multiplies A by ¼ and b by ½ while c keeps
+//! its size, so a plain fixed-point word loses A and b under c's lsb within a few levels.
+//! Scaling a whole quadric by 2^k changes no sign test, so after each update the coefficients
+//! are shifted until the largest one's leading bit sits `coeff_guard_bits` below the sign bit,
+//! and the shift is tracked in `exp`. The guard bits are the headroom the next update needs:
+//! |b'| ≤ 2·max, |c'| ≤ 13·max.
+//!
+//! Why an error register: the child update rounds (A/4 drops two bits), so the hardware's
+//! quadric drifts from the true one. `err` bounds |q_fixed − q_true| over the node in ulps of
+//! the current exponent (each rounded coefficient adds its weight in the bound: 1 for Aₖₖ, bₖ
+//! and c, 2 for Aⱼₖ), and lo/hi are widened by it. That keeps the test conservative: a node
+//! holding surface is never culled; imprecision only costs extra subdivision (and, at the
+//! finest level, hits at the wrong depth — which is what a too-narrow format looks like in
+//! the picture). Overflow breaks the guarantee, and is counted on the `coeff` datapath.
+//!
+//! Why a mantissa unit for perturbations: F = q₀ + Σ fᵢ·w⁴·max(qᵢ, 0)³ couples the scales:
+//! with q₀ at exponent k₀ and qᵢ at kᵢ, the term enters q₀'s scale multiplied by 2^(k₀−3kᵢ).
+//! Each term is formed as mantissa·2^exponent (mantissas of `pert.frac_bits` bits, rounded
+//! outward for the bound being computed) and shifted into q₀'s scale in the bounds format.
+
+use super::{counted, Units};
+use vv_fixed::{arith, EventSink, QFormat, Status};
+use vv_ref::LocalQuadric;
+
+/// A local quadric q(u) = uᵀAu + b·u + c in the coefficient format, scaled by 2^exp.
+/// `a` holds xx, yy, zz, xy, xz, yz as raw words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FxQuadric {
+    pub a: [i128; 6],
+    pub b: [i128; 3],
+    pub c: i128,
+    /// The true quadric is `value · 2^(−exp)`.
+    pub exp: i32,
+    /// Bound on |q_fixed − 2^exp·q_true| over the node, in coefficient ulps.
+    pub err: u64,
+}
+
+/// Outcome of the interval test for one object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Class {
+    Outside,
+    Inside,
+    Crossing,
+}
+
+/// How a child box relates to its parent on one axis: kept, or halved to the lower or upper
+/// half (σ = ∓½).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    Keep,
+    Lower,
+    Upper,
+}
+
+/// Error bound weights of the coefficients (xx, yy, zz, xy, xz, yz, bx, by, bz, c).
+const WEIGHT: [u64; 10] = [1, 1, 1, 2, 2, 2, 1, 1, 1, 1];
+/// Clamp for the error register (it is a bound; clamping keeps it a saturating counter).
+const ERR_MAX: u64 = 1 << 60;
+
+fn bitlen(v: i128) -> u32 {
+    128 - v.unsigned_abs().leading_zeros()
+}
+
+impl FxQuadric {
+    fn coefs(&self) -> [i128; 10] {
+        let a = &self.a;
+        [
+            a[0], a[1], a[2], a[3], a[4], a[5], self.b[0], self.b[1], self.b[2], self.c,
+        ]
+    }
+
+    fn from_coefs(v: [i128; 10], exp: i32, err: u64) -> FxQuadric {
+        FxQuadric {
+            a: [v[0], v[1], v[2], v[3], v[4], v[5]],
+            b: [v[6], v[7], v[8]],
+            c: v[9],
+            exp,
+            err,
+        }
+    }
+
+    /// The represented quadric in real units (for tests and diagnostics).
+    pub fn to_f64(&self, coeff: &QFormat) -> LocalQuadric {
+        let s = coeff.resolution() * 2f64.powi(-self.exp);
+        LocalQuadric {
+            a: self.a.map(|v| v as f64 * s),
+            b: self.b.map(|v| v as f64 * s),
+            c: self.c as f64 * s,
+        }
+    }
+}
+
+/// Setup: quantises a screen-space local quadric (computed by the host in f64) into the
+/// coefficient format, choosing the exponent that puts the largest coefficient just under
+/// the guard bits.
+pub fn quantise<S: EventSink>(l: &LocalQuadric, u: &Units, sink: &mut S) -> FxQuadric {
+    let v = [
+        l.a[0], l.a[1], l.a[2], l.a[3], l.a[4], l.a[5], l.b[0], l.b[1], l.b[2], l.c,
+    ];
+    let fmt = u.coeff.fmt;
+    let max = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let exp = if max > 0.0 && max.is_finite() {
+        // max < 2^e; want max·2^(exp+frac) < 2^(B−1−G).
+        let e = max.log2().floor() as i32 + 1;
+        top_bit(u) as i32 - fmt.frac_bits as i32 - e
+    } else {
+        0
+    };
+    let scale = 2f64.powi(exp);
+    let mut raw = [0i128; 10];
+    let mut err = 0u64;
+    for k in 0..10 {
+        let r = super::quant(&u.coeff, v[k] * scale, sink);
+        if (r as f64) * fmt.resolution() != v[k] * scale {
+            err += WEIGHT[k];
+        }
+        raw[k] = r;
+    }
+    FxQuadric::from_coefs(raw, exp, err)
+}
+
+/// Bit position the renormalised largest coefficient's length is brought to.
+fn top_bit(u: &Units) -> u32 {
+    u.cfg.coeff.total_bits as u32 - 1 - u.cfg.coeff_guard_bits as u32
+}
+
+/// The child box on the given halves: A' = SAS, b' = S(2Aσ + b), c' = σᵀAσ + b·σ + c with
+/// S = diag(½ or 1), σ ∈ {0, ±½}. Every product is a shift; the exact result is formed at
+/// three extra fraction bits and rounded once per coefficient into the coefficient format
+/// (the model of a wide-enough adder tree), then renormalised if configured.
+pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &mut S) -> FxQuadric {
+    let a = &q.a;
+    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+    // 2σ ∈ {0, ±1}; halved axes have s = ½.
+    let two_sigma = halves.map(|h| match h {
+        Half::Keep => 0i128,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    });
+    let halved = halves.map(|h| h != Half::Keep);
+    // t = 2Aσ (exact integer sums)
+    let mut t = [0i128; 3];
+    for j in 0..3 {
+        for k in 0..3 {
+            t[j] += full[j][k] * two_sigma[k];
+        }
+    }
+    // Exact values at frac + 3 (×8).
+    let sh = |j: usize| if halved[j] { 1u32 } else { 0 };
+    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    let mut exact = [0i128; 10];
+    for (i, &(j, k)) in pairs.iter().enumerate() {
+        exact[i] = (a[i] * 8) >> (sh(j) + sh(k));
+    }
+    for j in 0..3 {
+        exact[6 + j] = ((t[j] + q.b[j]) * 8) >> sh(j);
+    }
+    // c' = c + Σ σⱼ(tⱼ/2 + bⱼ) = c + Σ (2σⱼ)(tⱼ + 2bⱼ)/4
+    let mut c8 = q.c * 8;
+    for j in 0..3 {
+        c8 += two_sigma[j] * 2 * (t[j] + 2 * q.b[j]);
+    }
+    exact[9] = c8;
+    let fine = QFormat::signed(64, u.coeff.fmt.frac_bits + 3);
+    let mut out = [0i128; 10];
+    let mut err = q.err;
+    for k in 0..10 {
+        let (r, st) = arith::requantise(exact[k], &fine, &u.coeff.fmt);
+        u.coeff.count(st, sink);
+        if st.inexact {
+            err += WEIGHT[k];
+        }
+        out[k] = r;
+    }
+    let c = FxQuadric::from_coefs(out, q.exp, err.min(ERR_MAX));
+    if u.cfg.renormalise {
+        renormalise(&c, u, sink)
+    } else {
+        c
+    }
+}
+
+/// Block floating point: shifts all coefficients so the largest one's length is the target
+/// bit, and adjusts the exponent and the error bound. Left shifts are exact; a right shift
+/// (after growth) rounds and is counted.
+pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQuadric {
+    let v = q.coefs();
+    let len = v.iter().map(|&x| bitlen(x)).max().unwrap_or(0);
+    if len == 0 {
+        return *q;
+    }
+    let target = top_bit(u);
+    let fmt = u.coeff.fmt;
+    if len < target {
+        let n = target - len;
+        let out = v.map(|x| x << n);
+        let err = if n >= 60 {
+            ERR_MAX
+        } else {
+            (q.err << n).min(ERR_MAX)
+        };
+        FxQuadric::from_coefs(out, q.exp + n as i32, err)
+    } else if len > target {
+        let n = len - target;
+        let mut err = q.err.div_ceil(1u64 << n.min(62));
+        let mut out = [0i128; 10];
+        for k in 0..10 {
+            let (r, st) = arith::shr(v[k], &fmt, n, &fmt);
+            u.coeff.count(st, sink);
+            if st.inexact {
+                err += WEIGHT[k];
+            }
+            out[k] = r;
+        }
+        FxQuadric::from_coefs(out, q.exp - n as i32, err.min(ERR_MAX))
+    } else {
+        *q
+    }
+}
+
+/// Restricts the box to its centre line along z (the pixel-centre ray): drops every term in
+/// x and y. Exact; the error bound carries over (the ray is inside the box).
+pub fn centre_ray(q: &FxQuadric) -> FxQuadric {
+    FxQuadric {
+        a: [0, 0, q.a[2], 0, 0, 0],
+        b: [0, 0, q.b[2]],
+        c: q.c,
+        exp: q.exp,
+        err: q.err,
+    }
+}
+
+/// Conservative range of q over the node in the bounds format (at the quadric's exponent),
+/// widened by the error bound:
+/// lo = c + Σ min(0, Aₖₖ) − Σ|bₖ| − 2Σ|Aⱼₖ| − err, hi likewise.
+pub fn bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (i128, i128) {
+    let f = u.bounds.fmt;
+    let cf = u.coeff.fmt;
+    let a = &q.a;
+    let mut spread = 0i128;
+    for v in [q.b[0], q.b[1], q.b[2]] {
+        spread += v.abs();
+    }
+    for v in [a[3], a[4], a[5]] {
+        spread += 2 * v.abs();
+    }
+    spread += q.err as i128;
+    let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
+    let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
+    let lo = q.c + neg - spread;
+    let hi = q.c + pos + spread;
+    // The adder tree is exact; only the final range check of the bounds word can fail.
+    let lo = counted(&u.bounds, arith::requantise(lo, &cf, &f), sink);
+    let hi = counted(&u.bounds, arith::requantise(hi, &cf, &f), sink);
+    (lo, hi)
+}
+
+/// Sign test on a range.
+pub fn classify(lo: i128, hi: i128) -> Class {
+    if hi < 0 {
+        Class::Outside
+    } else if lo >= 0 {
+        Class::Inside
+    } else {
+        Class::Crossing
+    }
+}
+
+/// x = m·2^sh with m of `p` bits (2^(p−1) ≤ m < 2^p), rounded up or down; x > 0.
+fn mantissa(x: i128, p: u32, up: bool) -> (i128, i32, bool) {
+    let bl = bitlen(x);
+    if bl <= p {
+        (x << (p - bl), bl as i32 - p as i32, false)
+    } else {
+        let s = bl - p;
+        let mut m = x >> s;
+        let inexact = x & ((1i128 << s) - 1) != 0;
+        let mut sh = s as i32;
+        if up && inexact {
+            m += 1;
+            if m == 1i128 << p {
+                m >>= 1;
+                sh += 1;
+            }
+        }
+        (m, sh, inexact)
+    }
+}
+
+/// `v >> n` rounded up or down (v ≥ 0).
+fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
+    if n >= 127 {
+        return (if up && v > 0 { 1 } else { 0 }, v != 0);
+    }
+    let q = v >> n;
+    let inexact = v & ((1i128 << n) - 1) != 0;
+    (if up && inexact { q + 1 } else { q }, inexact)
+}
+
+/// One perturbation term `factor · max(x, 0)³` bounded in direction `up` (upper bound if true),
+/// where x is a raw bounds word of the perturbation's quadric at exponent `k`, returned as a
+/// raw bounds word at the base quadric's exponent `k0`. `factor` = fᵢ·w⁴ (one end of its range).
+pub fn perturbation_term<S: EventSink>(
+    x: i128,
+    k: i32,
+    factor: f64,
+    up: bool,
+    k0: i32,
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
+    if x <= 0 || factor == 0.0 || factor.is_nan() {
+        return 0;
+    }
+    let neg = factor < 0.0;
+    // Round the magnitude up when the signed result is to be rounded up and positive, etc.
+    let mag_up = up != neg;
+    let fmax = u.bounds.fmt.max_raw();
+    let finish = |m: i128| if neg { -m } else { m };
+    if factor.is_infinite() {
+        // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
+        return finish(if mag_up { fmax } else { 0 });
+    }
+    let p = u.cfg.pert.frac_bits as u32;
+    let (m, sh, i1) = mantissa(x, p, mag_up);
+    let (m3, i2) = shr_dir(m * m * m, 2 * p, mag_up);
+    // |factor| = fr·2^e2, fr ∈ [½, 1) → Fm·2^(e2−p)
+    let f = factor.abs();
+    let e2 = f.log2().floor() as i32 + 1;
+    let scaled = f * 2f64.powi(p as i32 - e2);
+    let mut fm = if mag_up {
+        scaled.ceil()
+    } else {
+        scaled.floor()
+    } as i128;
+    let mut fe = e2 - p as i32;
+    let i3 = fm as f64 != scaled;
+    if fm >= 1i128 << p {
+        fm >>= 1;
+        fe += 1;
+    }
+    let (pm, i4) = shr_dir(fm * m3, p, mag_up);
+    u.pert.count(
+        Status {
+            overflow: false,
+            inexact: i1 | i2 | i3 | i4,
+        },
+        sink,
+    );
+    let frac = u.coeff.fmt.frac_bits as i32;
+    let e = 3 * p as i32 + fe + 3 * sh - 2 * frac - 3 * k + k0;
+    let (mag, st) = if pm == 0 {
+        (0, Status::default())
+    } else if e >= 0 {
+        if bitlen(pm) as i64 + e as i64 > u.bounds.fmt.total_bits as i64 - 1 {
+            (
+                fmax,
+                Status {
+                    overflow: true,
+                    inexact: false,
+                },
+            )
+        } else {
+            (pm << e, Status::default())
+        }
+    } else {
+        let (r, inexact) = shr_dir(pm, (-e) as u32, mag_up);
+        (
+            r,
+            Status {
+                overflow: false,
+                inexact,
+            },
+        )
+    };
+    u.pert_align.count(st, sink);
+    finish(mag)
+}
+
+/// Range of the free form F = q₀ + Σ fᵢ·w⁴·R(qᵢ) over the node, in the bounds format at q₀'s
+/// exponent. `q[0]` is the base, `q[i+1]` perturbation i with `factors[i]` = the range of
+/// fᵢ·w⁴ over the node (ordered lo ≤ hi). R is monotone, so each term's ends follow from its
+/// quadric's ends and the factor's sign; every rounding is outward.
+pub fn free_form_range<S: EventSink>(
+    q: &[FxQuadric],
+    factors: &[(f64, f64)],
+    u: &Units,
+    sink: &mut S,
+) -> (i128, i128) {
+    let (mut lo, mut hi) = bounds(&q[0], u, sink);
+    let k0 = q[0].exp;
+    let f = u.freeform.fmt;
+    for (i, &(flo, fhi)) in factors.iter().enumerate() {
+        let (l, h) = bounds(&q[i + 1], u, sink);
+        let k = q[i + 1].exp;
+        // amp ≥ 0: lo += flo·R(l), hi += fhi·R(h); amp < 0: lo += flo·R(h), hi += fhi·R(l).
+        let (tl, th) = if flo >= 0.0 {
+            (
+                perturbation_term(l, k, flo, false, k0, u, sink),
+                perturbation_term(h, k, fhi, true, k0, u, sink),
+            )
+        } else {
+            (
+                perturbation_term(h, k, flo, false, k0, u, sink),
+                perturbation_term(l, k, fhi, true, k0, u, sink),
+            )
+        };
+        lo = counted(&u.pert_align, arith::add(lo, &f, tl, &f, &f), sink);
+        hi = counted(&u.pert_align, arith::add(hi, &f, th, &f, &f), sink);
+    }
+    (lo, hi)
+}
+
+/// F at the node's centre (u = 0: every quadric's c), for the inside-weighting of leaf
+/// segments and the choice among crossing opaque objects. `factors[i]` = fᵢ·w⁴ at the centre.
+pub fn free_form_centre<S: EventSink>(
+    q: &[FxQuadric],
+    factors: &[f64],
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
+    let f = u.freeform.fmt;
+    let cf = u.coeff.fmt;
+    let mut v = counted(&u.freeform, arith::requantise(q[0].c, &cf, &f), sink);
+    for (i, &a) in factors.iter().enumerate() {
+        let c = counted(&u.freeform, arith::requantise(q[i + 1].c, &cf, &f), sink);
+        let t = perturbation_term(c, q[i + 1].exp, a, false, q[0].exp, u, sink);
+        v = counted(&u.freeform, arith::add(v, &f, t, &f, &f), sink);
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arch::ArchConfig;
+    use glam::DVec3;
+    use proptest::prelude::*;
+    use vv_fixed::DatapathRegistry;
+    use vv_scene::quadric::r_cubed;
+
+    fn units(arch: &ArchConfig) -> (Units, DatapathRegistry) {
+        let mut reg = DatapathRegistry::new();
+        let u = Units::new(&arch.datapath, &mut reg).unwrap();
+        (u, reg)
+    }
+
+    fn arb_local() -> impl Strategy<Value = LocalQuadric> {
+        (
+            prop::array::uniform6(-100.0f64..100.0),
+            prop::array::uniform3(-100.0f64..100.0),
+            -100.0f64..100.0,
+        )
+            .prop_map(|(a, b, c)| LocalQuadric { a, b, c })
+    }
+
+    fn arb_half() -> impl Strategy<Value = [Half; 3]> {
+        (0usize..3, 0usize..8).prop_map(|(kind, oct)| {
+            let s = |bit: usize| {
+                if oct >> bit & 1 == 1 {
+                    Half::Upper
+                } else {
+                    Half::Lower
+                }
+            };
+            match kind {
+                0 => [s(0), s(1), s(2)],
+                1 => [Half::Keep, Half::Keep, s(2)],
+                _ => [s(0), s(1), Half::Keep],
+            }
+        })
+    }
+
+    fn to_golden(h: [Half; 3]) -> ([f64; 3], [f64; 3]) {
+        let s = h.map(|x| if x == Half::Keep { 1.0 } else { 0.5 });
+        let sg = h.map(|x| match x {
+            Half::Keep => 0.0,
+            Half::Lower => -0.5,
+            Half::Upper => 0.5,
+        });
+        (s, sg)
+    }
+
+    #[test]
+    fn exact_child_update_matches_golden() {
+        let (u, mut reg) = units(&ArchConfig::baseline());
+        let l = LocalQuadric {
+            a: [4.0, -2.0, 1.0, 0.5, -0.25, 0.75],
+            b: [1.0, -3.0, 2.0],
+            c: -1.5,
+        };
+        let mut q = quantise(&l, &u, &mut reg);
+        let mut g = l;
+        assert_eq!(q.err, 0, "dyadic coefficients quantise exactly");
+        for h in [
+            [Half::Lower, Half::Upper, Half::Lower],
+            [Half::Keep, Half::Keep, Half::Upper],
+            [Half::Upper, Half::Upper, Half::Keep],
+        ] {
+            q = child(&q, h, &u, &mut reg);
+            let (s, sg) = to_golden(h);
+            g = g.child(s, sg);
+        }
+        let back = q.to_f64(&u.coeff.fmt);
+        assert_eq!(back, g, "shifts and adds are exact on dyadic input");
+        assert_eq!(q.err, 0);
+        // The largest coefficient sits right under the guard bits.
+        let len = q.coefs().iter().map(|&v| bitlen(v)).max().unwrap();
+        assert_eq!(len, top_bit(&u));
+    }
+
+    proptest! {
+        /// Over a whole random descent, the fixed-point range of q (and of a free form) always
+        /// contains the f64 value at a point of the node, unless an overflow was counted.
+        #[test]
+        fn interval_test_is_conservative(l in arb_local(), path in prop::collection::vec(arb_half(), 1..24),
+                                         pick in prop::collection::vec(prop::array::uniform3(-1.0f64..1.0), 24),
+                                         narrow in any::<bool>(), pert in arb_local(), amp in -50.0f64..50.0) {
+            let arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            let (u, mut reg) = units(&arch);
+            let mut q = quantise(&l, &u, &mut reg);
+            let mut p = quantise(&pert, &u, &mut reg);
+            let (mut g, mut gp) = (l, pert);
+            for (d, h) in path.iter().enumerate() {
+                q = child(&q, *h, &u, &mut reg);
+                p = child(&p, *h, &u, &mut reg);
+                let (s, sg) = to_golden(*h);
+                g = g.child(s, sg);
+                gp = gp.child(s, sg);
+                let x = DVec3::from(pick[d]);
+                let v = g.eval(x);
+                let (lo, hi) = bounds(&q, &u, &mut reg);
+                let scale = u.coeff.fmt.resolution() * 2f64.powi(-q.exp);
+                let overflowed = reg.iter().any(|(n, _, c)| c.overflows > 0 && n != "pert_align");
+                let tol = 1e-9 * (1.0 + v.abs());
+                prop_assert!(overflowed || (lo as f64 * scale <= v + tol && v - tol <= hi as f64 * scale),
+                    "depth {d}: {} <= {v} <= {}", lo as f64 * scale, hi as f64 * scale);
+                // The free form with one perturbation: the sign test must agree with every
+                // point's sign (saturation of a loose term bound keeps the sign, so here only
+                // coefficient overflows excuse a miss).
+                let fv = v + amp * r_cubed(gp.eval(x));
+                let (flo, fhi) = free_form_range(&[q, p], &[(amp, amp)], &u, &mut reg);
+                let overflowed = reg.iter().any(|(n, _, c)| c.overflows > 0 && n != "pert_align");
+                let ftol = 1e-9 * (1.0 + fv.abs() + (amp * r_cubed(gp.eval(x))).abs());
+                prop_assert!(overflowed || fv < ftol || fhi >= 0, "depth {d}: F = {fv} > 0 but hi < 0");
+                prop_assert!(overflowed || fv > -ftol || flo < 0, "depth {d}: F = {fv} < 0 but lo >= 0");
+                let clean = reg.iter().all(|(_, _, c)| c.overflows == 0);
+                prop_assert!(!clean || (flo as f64 * scale <= fv + ftol && fv - ftol <= fhi as f64 * scale),
+                    "depth {d}: F {} <= {fv} <= {}", flo as f64 * scale, fhi as f64 * scale);
+            }
+        }
+    }
+
+    #[test]
+    fn too_narrow_coefficients_overflow_loudly() {
+        // No renormalisation and a tiny word: the quadric does not fit and it is counted.
+        let mut arch = ArchConfig::narrow();
+        arch.datapath.renormalise = false;
+        let (u, mut reg) = units(&arch);
+        let l = LocalQuadric {
+            a: [90.0, 90.0, 90.0, 90.0, 90.0, 90.0],
+            b: [90.0, 90.0, 90.0],
+            c: 90.0,
+        };
+        let mut q = quantise(&l, &u, &mut reg);
+        for _ in 0..8 {
+            q = child(&q, [Half::Upper; 3], &u, &mut reg);
+        }
+        let c = reg.counters(u.coeff.id).unwrap();
+        assert!(c.overflows > 0 && c.saturations == c.overflows, "{c:?}");
+        // A wrapping format fails the same way, counted as wraps.
+        arch.datapath.coeff.overflow = vv_fixed::Overflow::Wrap;
+        let (u, mut reg) = units(&arch);
+        let mut q = quantise(&l, &u, &mut reg);
+        for _ in 0..8 {
+            q = child(&q, [Half::Upper; 3], &u, &mut reg);
+        }
+        let c = reg.counters(u.coeff.id).unwrap();
+        assert!(c.wraps > 0 && c.wraps == c.overflows, "{c:?}");
+        // With renormalisation the same descent holds its values.
+        arch.datapath.renormalise = true;
+        let (u, mut reg) = units(&arch);
+        let mut q = quantise(&l, &u, &mut reg);
+        for _ in 0..8 {
+            q = child(&q, [Half::Upper; 3], &u, &mut reg);
+        }
+        assert_eq!(reg.counters(u.coeff.id).unwrap().overflows, 0);
+    }
+}

@@ -1,0 +1,784 @@
+//! The bit-true functional model: the golden model's traversal (`vv_ref::golden`: same node
+//! order, same leaf / uniform / hit rules, same done-tree culling and ε termination, same
+//! counters) with every datapath operation done by the `datapath` functions in the arch
+//! config's formats. It has no timing; the cycle model must produce the same image.
+//!
+//! The traversal is written as the steps of the hardware units ([`Setup::test`] for the
+//! evaluator, [`Setup::expand`] for the subdivision stage, [`Setup::sample_media`] for the
+//! texture unit, [`Setup::shade_hit`] for the shader, [`Setup::accumulate_segment`] and
+//! [`Setup::accumulate_hit`] for the accumulator); [`render`] chains them depth first, and the
+//! cycle model's units call the very same steps, so the two cannot compute different pixels.
+//!
+//! Setup runs on the host in f64, as it does in hardware: the screen-space quadrics and their
+//! root-node local form, the depth map and the per-pixel 1/cos; the bounds of w⁴ over a node
+//! (a function of the node's box only) are also computed in f64 and enter the evaluator
+//! through its mantissa words.
+
+use crate::arch::ArchConfig;
+use crate::datapath::accumulator::{self as acc, DepthMap, Pixel};
+use crate::datapath::evaluator::{self as ev, Class, FxQuadric, Half};
+use crate::datapath::{shader, texture, Units};
+use glam::{DMat4, DVec3, DVec4};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use vv_fixed::{DatapathRegistry, DatapathReport, EventSink, FxError};
+use vv_ref::{Counters, LocalQuadric, WMode};
+use vv_scene::{Frame, Scene};
+
+/// A bit-true picture with the work done and where precision ran out.
+#[derive(Debug, Clone)]
+pub struct Render {
+    pub image: Frame,
+    pub counters: Counters,
+    /// Per-datapath operation, overflow, saturation, wrap and inexact counts.
+    pub fixed_point: BTreeMap<String, DatapathReport>,
+}
+
+/// The `fixed_point` summary of a report: per datapath counts plus totals.
+#[derive(Debug, Clone, Serialize)]
+pub struct FixedPointSummary {
+    pub overflows: u64,
+    pub saturations: u64,
+    pub wraps: u64,
+    pub datapaths: BTreeMap<String, DatapathReport>,
+}
+
+impl Render {
+    pub fn summary(&self) -> FixedPointSummary {
+        let c = self.fixed_point.values().map(|r| r.counters);
+        let (mut o, mut s, mut w) = (0, 0, 0);
+        for x in c {
+            o += x.overflows;
+            s += x.saturations;
+            w += x.wraps;
+        }
+        FixedPointSummary {
+            overflows: o,
+            saturations: s,
+            wraps: w,
+            datapaths: self.fixed_point.clone(),
+        }
+    }
+}
+
+struct ScreenObject {
+    quadrics: Vec<DMat4>,
+    amplitudes: Vec<f64>,
+    w4_centre: Vec<f64>,
+}
+
+/// An object in a node's mask: known inside (no coefficients), or possibly crossing with its
+/// base and perturbation quadrics in the node's local coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    pub id: usize,
+    pub inside: bool,
+    pub q: Vec<FxQuadric>,
+}
+
+/// A node: a square of `size` pixels at (x0, y0) times depths [z0, z1) of the depth grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Node {
+    pub x0: u32,
+    pub y0: u32,
+    pub size: u32,
+    pub z0: u64,
+    pub z1: u64,
+    pub objs: Vec<Entry>,
+}
+
+impl Node {
+    /// Whether the evaluator has anything to test (some object not known inside).
+    pub fn needs_test(&self) -> bool {
+        self.objs.iter().any(|e| !e.inside)
+    }
+
+    /// Quadric bounds one test of this node costs (the evaluator's work).
+    pub fn test_cost(&self) -> u64 {
+        self.objs
+            .iter()
+            .filter(|e| !e.inside)
+            .map(|e| e.q.len() as u64)
+            .sum()
+    }
+}
+
+/// Work for one pixel that leaves the subdivision stage, in depth order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Leaf {
+    /// Media `media` between half-step depths z2a and z2b.
+    Segment {
+        pixel: usize,
+        x: u32,
+        y: u32,
+        z2a: u64,
+        z2b: u64,
+        media: Vec<usize>,
+    },
+    /// An opaque hit of object `id` at half-step depth z2.
+    Hit {
+        pixel: usize,
+        x: u32,
+        y: u32,
+        id: usize,
+        z2: u64,
+    },
+}
+
+impl Leaf {
+    pub fn pixel(&self) -> usize {
+        match *self {
+            Leaf::Segment { pixel, .. } | Leaf::Hit { pixel, .. } => pixel,
+        }
+    }
+
+    pub fn xy(&self) -> (u32, u32) {
+        match *self {
+            Leaf::Segment { x, y, .. } | Leaf::Hit { x, y, .. } => (x, y),
+        }
+    }
+}
+
+/// A segment's medium after the texture unit: its length word and the density-weighted
+/// extinction and colour of its media.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Medium {
+    pub len: i128,
+    pub sigma: f64,
+    pub colour: DVec3,
+}
+
+/// What the evaluator said about a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tested {
+    /// Every object is outside: the node is culled.
+    Empty,
+    /// Objects remain; `crossing` when a surface may cross the node.
+    Kept { crossing: bool },
+}
+
+/// Done counts per quadtree square (as in the golden model): a node whose pixels are all done
+/// is culled at once. The cycle model's subdivision stage keeps its own copy, fed by the
+/// accumulator's done messages.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DoneTree {
+    side: u32,
+    counts: Vec<Vec<u32>>,
+    caps: Vec<Vec<u32>>,
+}
+
+impl DoneTree {
+    pub fn new(levels: u32, w: u32, h: u32) -> DoneTree {
+        let side = 1u32 << levels;
+        let mut counts = Vec::new();
+        let mut caps = Vec::new();
+        for l in 0..=levels {
+            let n = (side >> l) as usize;
+            let mut cap = vec![0u32; n * n];
+            for y in 0..h {
+                for x in 0..w {
+                    cap[(y >> l) as usize * n + (x >> l) as usize] += 1;
+                }
+            }
+            counts.push(vec![0; n * n]);
+            caps.push(cap);
+        }
+        DoneTree { side, counts, caps }
+    }
+
+    /// Records pixel (x, y) as done (once per pixel).
+    pub fn mark(&mut self, x: u32, y: u32) {
+        for (l, c) in self.counts.iter_mut().enumerate() {
+            let n = (self.side >> l) as usize;
+            c[(y >> l) as usize * n + (x >> l) as usize] += 1;
+        }
+    }
+
+    pub fn all_done(&self, x0: u32, y0: u32, size: u32) -> bool {
+        let l = size.trailing_zeros() as usize;
+        let n = (self.side >> l) as usize;
+        let i = (y0 >> l) as usize * n + (x0 >> l) as usize;
+        self.caps[l][i] > 0 && self.counts[l][i] == self.caps[l][i]
+    }
+}
+
+/// Everything the host prepares for a frame, read-only while the frame renders: screen-space
+/// objects, the depth map, per-pixel 1/cos, ε and background words, and the datapath units.
+pub struct Setup<'a> {
+    pub scene: &'a Scene,
+    pub arch: ArchConfig,
+    pub u: Units,
+    objects: Vec<ScreenObject>,
+    opaque: Vec<bool>,
+    g: DVec4,
+    zscale: f64,
+    pub width: u32,
+    pub height: u32,
+    /// Quadtree levels: the root covers 2^levels pixels.
+    pub levels: u32,
+    map: DepthMap,
+    eps: i128,
+    inv_cos: Vec<i128>,
+    bg: [i128; 3],
+}
+
+impl<'a> Setup<'a> {
+    /// Host setup; datapath events of setup (quantising the depth map, 1/cos, background) go
+    /// to `reg`, in which the datapaths are registered.
+    pub fn new(
+        scene: &'a Scene,
+        arch: &ArchConfig,
+        reg: &mut DatapathRegistry,
+    ) -> Result<Setup<'a>, FxError> {
+        let cam = &scene.camera;
+        let (w, h) = (cam.width, cam.height);
+        let levels = 32 - (w.max(h) - 1).leading_zeros();
+        let objects = scene
+            .objects
+            .iter()
+            .map(|o| {
+                let mut quadrics = vec![o.form.base.transformed_by_inverse(&cam.c_inv).m];
+                let mut amplitudes = Vec::new();
+                let mut w4_centre = Vec::new();
+                for p in &o.form.perturbations {
+                    quadrics.push(p.q.transformed_by_inverse(&cam.c_inv).m);
+                    amplitudes.push(p.amplitude);
+                    w4_centre.push(cam.world_to_screen(p.centre).1.powi(4));
+                }
+                ScreenObject {
+                    quadrics,
+                    amplitudes,
+                    w4_centre,
+                }
+            })
+            .collect::<Vec<_>>();
+        let u = Units::new(&arch.datapath, reg)?;
+        let map = acc::depth_map(cam, &u, reg);
+        let mut inv_cos = Vec::with_capacity((w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                inv_cos.push(acc::inv_cos(cam, x as f64 + 0.5, y as f64 + 0.5, &u, reg));
+            }
+        }
+        let cfg = arch.algorithm;
+        let eps = acc::epsilon_raw(cfg.epsilon, &u);
+        let bg = acc::colour(scene.background.to_array(), &u, reg);
+        Ok(Setup {
+            scene,
+            arch: arch.clone(),
+            opaque: scene
+                .objects
+                .iter()
+                .map(|o| o.material.is_opaque())
+                .collect(),
+            objects,
+            g: cam.w_row(),
+            zscale: 1.0 / (1u64 << cfg.depth_bits) as f64,
+            width: w,
+            height: h,
+            levels,
+            map,
+            eps,
+            inv_cos,
+            bg,
+            u,
+        })
+    }
+
+    pub fn pixels(&self) -> usize {
+        (self.width * self.height) as usize
+    }
+
+    /// A fresh accumulator pixel (T = 1, C = 0).
+    pub fn pixel_state(&self) -> Pixel {
+        Pixel::new(&self.u)
+    }
+
+    /// The root node: the whole screen cube, every object possibly crossing.
+    pub fn root<S: EventSink>(&self, sink: &mut S) -> Node {
+        let side = 1u32 << self.levels;
+        let zmax = 1u64 << self.arch.algorithm.depth_bits;
+        let half = side as f64 / 2.0;
+        let (c, h) = (DVec3::new(half, half, 0.5), DVec3::new(half, half, 0.5));
+        let mut objs = Vec::new();
+        for id in 0..self.objects.len() {
+            let mut q = Vec::new();
+            for m in &self.objects[id].quadrics {
+                let l = LocalQuadric::from_screen(m, c, h);
+                let fx = ev::quantise(&l, &self.u, sink);
+                q.push(if side == 1 { ev::centre_ray(&fx) } else { fx });
+            }
+            objs.push(Entry {
+                id,
+                inside: false,
+                q,
+            });
+        }
+        Node {
+            x0: 0,
+            y0: 0,
+            size: side,
+            z0: 0,
+            z1: zmax,
+            objs,
+        }
+    }
+
+    fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
+        let s = node.size as f64 / 2.0;
+        let cz = (node.z0 + node.z1) as f64 / 2.0 * self.zscale;
+        let hz = (node.z1 - node.z0) as f64 / 2.0 * self.zscale;
+        let hxy = if node.size == 1 { 0.0 } else { s };
+        (
+            DVec3::new(node.x0 as f64 + s, node.y0 as f64 + s, cz),
+            DVec3::new(hxy, hxy, hz),
+        )
+    }
+
+    fn w4_range(&self, node: &Node) -> (f64, f64) {
+        let (c, h) = self.geometry(node);
+        let g = self.g;
+        let gc = g.x * c.x + g.y * c.y + g.z * c.z + g.w;
+        let spread = g.x.abs() * h.x + g.y.abs() * h.y + g.z.abs() * h.z;
+        let (gmin, gmax) = (gc - spread, gc + spread);
+        if gmin <= 0.0 {
+            return (0.0, f64::INFINITY);
+        }
+        ((1.0 / gmax).powi(4), (1.0 / gmin).powi(4))
+    }
+
+    fn classify<S: EventSink>(
+        &self,
+        e: &Entry,
+        w4: (f64, f64),
+        sink: &mut S,
+        n: &mut Counters,
+    ) -> Class {
+        let o = &self.objects[e.id];
+        n.tests += 1;
+        n.quadric_bounds += e.q.len() as u64;
+        let mode = self.arch.algorithm.w_mode;
+        let factors: Vec<(f64, f64)> = o
+            .amplitudes
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                let (wl, wh) = match mode {
+                    WMode::Exact => w4,
+                    WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
+                };
+                if a >= 0.0 {
+                    (a * wl, a * wh)
+                } else {
+                    (a * wh, a * wl)
+                }
+            })
+            .collect();
+        let (lo, hi) = ev::free_form_range(&e.q, &factors, &self.u, sink);
+        ev::classify(lo, hi)
+    }
+
+    fn centre_value<S: EventSink>(&self, e: &Entry, node: &Node, sink: &mut S) -> i128 {
+        let o = &self.objects[e.id];
+        let (c, _) = self.geometry(node);
+        let g = self.g;
+        let w4c = (1.0 / (g.x * c.x + g.y * c.y + g.z * c.z + g.w)).powi(4);
+        let factors: Vec<f64> = o
+            .amplitudes
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                a * match self.arch.algorithm.w_mode {
+                    WMode::Exact => w4c,
+                    WMode::Centre => o.w4_centre[i],
+                }
+            })
+            .collect();
+        ev::free_form_centre(&e.q, &factors, &self.u, sink)
+    }
+
+    /// The evaluator's step: the interval test of every object not known inside; outside
+    /// objects leave the mask, inside ones lose their coefficients.
+    pub fn test<S: EventSink>(&self, node: &mut Node, sink: &mut S, n: &mut Counters) -> Tested {
+        let had_objects = !node.objs.is_empty();
+        let w4 = if self.arch.algorithm.w_mode == WMode::Exact {
+            self.w4_range(node)
+        } else {
+            (1.0, 1.0)
+        };
+        let mut crossing = false;
+        let mut kept = Vec::with_capacity(node.objs.len());
+        for mut e in std::mem::take(&mut node.objs) {
+            if !e.inside {
+                match self.classify(&e, w4, sink, n) {
+                    Class::Outside => {
+                        n.objects_dropped += 1;
+                        continue;
+                    }
+                    Class::Inside => {
+                        e.inside = true;
+                        e.q.clear();
+                    }
+                    Class::Crossing => crossing = true,
+                }
+            }
+            kept.push(e);
+        }
+        node.objs = kept;
+        if node.objs.is_empty() {
+            if had_objects {
+                n.culled_by_test += 1;
+            }
+            return Tested::Empty;
+        }
+        Tested::Kept { crossing }
+    }
+
+    /// The subdivision stage's step for a tested, non-empty node: either its leaf work (at
+    /// most a segment then a hit, for one pixel) or its children in front-to-back order,
+    /// appended to `leaves` or `children`. Children outside the image are not made;
+    /// `keep(x0, y0, size)` can refuse others (a pipeline keeps only its own tiles).
+    #[allow(clippy::too_many_arguments)]
+    pub fn expand<S: EventSink>(
+        &self,
+        node: Node,
+        crossing: bool,
+        keep: impl Fn(u32, u32, u32) -> bool,
+        sink: &mut S,
+        n: &mut Counters,
+        children: &mut Vec<Node>,
+        leaves: &mut Vec<Leaf>,
+    ) {
+        let cfg = self.arch.algorithm;
+        let pixel = node.size == 1;
+        let finest = node.z1 - node.z0 == 1;
+        let translucent_inside = node.objs.iter().any(|e| e.inside && !self.opaque[e.id]);
+        let must_split_z = crossing || (!cfg.uniform_segments && translucent_inside);
+        if pixel && (finest || !must_split_z) {
+            self.leaf(&node, crossing, sink, n, leaves);
+            return;
+        }
+        let zs: &[Half] = if must_split_z && !finest {
+            &[Half::Lower, Half::Upper]
+        } else {
+            &[Half::Keep]
+        };
+        let xys: &[Half] = if pixel {
+            &[Half::Keep]
+        } else {
+            &[Half::Lower, Half::Upper]
+        };
+        let half_size = if pixel { 1 } else { node.size / 2 };
+        for &sz in zs {
+            for &sy in xys {
+                for &sx in xys {
+                    let x0 = node.x0 + if sx == Half::Upper { half_size } else { 0 };
+                    let y0 = node.y0 + if sy == Half::Upper { half_size } else { 0 };
+                    if x0 >= self.width || y0 >= self.height || !keep(x0, y0, half_size) {
+                        continue;
+                    }
+                    let (z0, z1) = match sz {
+                        Half::Lower => (node.z0, (node.z0 + node.z1) / 2),
+                        Half::Upper => ((node.z0 + node.z1) / 2, node.z1),
+                        Half::Keep => (node.z0, node.z1),
+                    };
+                    let to_ray = !pixel && half_size == 1;
+                    let mut objs = Vec::with_capacity(node.objs.len());
+                    for e in &node.objs {
+                        let mut q = Vec::with_capacity(e.q.len());
+                        for fq in &e.q {
+                            let c = ev::child(fq, [sx, sy, sz], &self.u, sink);
+                            q.push(if to_ray { ev::centre_ray(&c) } else { c });
+                        }
+                        objs.push(Entry {
+                            id: e.id,
+                            inside: e.inside,
+                            q,
+                        });
+                    }
+                    children.push(Node {
+                        x0,
+                        y0,
+                        size: half_size,
+                        z0,
+                        z1,
+                        objs,
+                    });
+                }
+            }
+        }
+    }
+
+    fn leaf<S: EventSink>(
+        &self,
+        node: &Node,
+        crossing: bool,
+        sink: &mut S,
+        n: &mut Counters,
+        leaves: &mut Vec<Leaf>,
+    ) {
+        let mut hit: Option<(usize, u64)> = None;
+        if let Some(e) = node.objs.iter().find(|e| e.inside && self.opaque[e.id]) {
+            hit = Some((e.id, node.z0 * 2));
+        } else if crossing {
+            let mut first = None;
+            let mut chosen = None;
+            for e in node.objs.iter().filter(|e| !e.inside && self.opaque[e.id]) {
+                first.get_or_insert(e.id);
+                if self.centre_value(e, node, sink) >= 0 {
+                    chosen = Some(e.id);
+                    break;
+                }
+            }
+            if let Some(id) = chosen.or(first) {
+                hit = Some((id, node.z0 + node.z1));
+            }
+        }
+        let mut media = Vec::new();
+        for e in &node.objs {
+            if !self.opaque[e.id] && (e.inside || self.centre_value(e, node, sink) >= 0) {
+                media.push(e.id);
+            }
+        }
+        let pixel = (node.y0 * self.width + node.x0) as usize;
+        let z_end2 = hit.map_or(node.z1 * 2, |(_, z2)| z2);
+        if !media.is_empty() && z_end2 > node.z0 * 2 {
+            let uniform = !crossing && node.z1 - node.z0 > 1;
+            if uniform {
+                n.uniform_segments += 1;
+            } else {
+                n.leaf_segments += 1;
+            }
+            leaves.push(Leaf::Segment {
+                pixel,
+                x: node.x0,
+                y: node.y0,
+                z2a: node.z0 * 2,
+                z2b: z_end2,
+                media,
+            });
+        }
+        if let Some((id, z2)) = hit {
+            leaves.push(Leaf::Hit {
+                pixel,
+                x: node.x0,
+                y: node.y0,
+                id,
+                z2,
+            });
+        }
+    }
+
+    /// Whether media `media` of a segment are textured (the texture unit's work), and which
+    /// textures they read.
+    pub fn textures_of<'m>(&'m self, media: &'m [usize]) -> impl Iterator<Item = usize> + 'm {
+        let objs = &self.scene.objects;
+        media.iter().filter_map(move |&id| match objs[id].material {
+            vv_scene::Material::Translucent { texture, .. } => texture,
+            _ => None,
+        })
+    }
+
+    /// The segment's world-space midpoint and length (f64), for the texture unit's address
+    /// generation and cache model.
+    pub fn segment_geometry(&self, x: u32, y: u32, z2a: u64, z2b: u64) -> (DVec3, f64) {
+        let cam = &self.scene.camera;
+        let (sx, sy) = (x as f64 + 0.5, y as f64 + 0.5);
+        let zs = self.zscale / 2.0;
+        let a = cam.screen_to_world(DVec3::new(sx, sy, z2a as f64 * zs));
+        let b = cam.screen_to_world(DVec3::new(sx, sy, z2b as f64 * zs));
+        ((a + b) / 2.0, (b - a).length())
+    }
+
+    /// The texture unit's step: segment length (eq. 4) and the media sampled once at the LOD
+    /// of that length. None when the media have no density there.
+    pub fn sample_media<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> Option<Medium> {
+        let Leaf::Segment {
+            pixel,
+            x,
+            y,
+            z2a,
+            z2b,
+            ref media,
+        } = *leaf
+        else {
+            return None;
+        };
+        let bits = self.arch.algorithm.depth_bits;
+        let d0 = acc::eye_depth(&self.map, z2a, bits, &self.u, sink);
+        let d1 = acc::eye_depth(&self.map, z2b, bits, &self.u, sink);
+        let len = acc::segment_length(d0, d1, self.inv_cos[pixel], &self.u, sink);
+        let len_world = self.u.depth.fmt.to_f64(len);
+        let (mid, _) = self.segment_geometry(x, y, z2a, z2b);
+        let (mut sigma, mut col) = (0.0, DVec3::ZERO);
+        for &id in media {
+            let m = &self.scene.objects[id].material;
+            let (s, c) = texture::medium(
+                self.scene,
+                m,
+                mid,
+                len_world,
+                self.arch.algorithm.lod_bias,
+                &self.u,
+                sink,
+            );
+            sigma += s;
+            col += c * s;
+        }
+        if sigma <= 0.0 {
+            return None;
+        }
+        Some(Medium {
+            len,
+            sigma,
+            colour: col / sigma,
+        })
+    }
+
+    /// The shader's step: Phong colour words of a hit.
+    pub fn shade_hit<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> [i128; 3] {
+        let Leaf::Hit { x, y, id, z2, .. } = *leaf else {
+            return [0; 3];
+        };
+        let cam = &self.scene.camera;
+        let sz = z2 as f64 * self.zscale / 2.0;
+        let p = cam.screen_to_world(DVec3::new(x as f64 + 0.5, y as f64 + 0.5, sz));
+        let o = &self.scene.objects[id];
+        let n = o.form.normal(p).unwrap_or(-cam.forward);
+        shader::shade(self.scene, &o.material, p, n, &self.u, sink)
+    }
+
+    /// The accumulator's step for a segment: P = 1 − 2^(−ΔZ·σ₂), C += colour·P·T, T *= 1 − P.
+    /// Returns whether the pixel is now done by ε.
+    pub fn accumulate_segment<S: EventSink>(
+        &self,
+        px: &mut Pixel,
+        m: &Medium,
+        sink: &mut S,
+    ) -> bool {
+        let s2 = acc::sigma2(m.sigma, &self.u, sink);
+        let colour = acc::colour(m.colour.to_array(), &self.u, sink);
+        let tseg = acc::segment_transparency(m.len, s2, &self.u, sink);
+        acc::accumulate(px, colour, tseg, &self.u, sink);
+        self.arch.algorithm.early_termination && acc::below_epsilon(px, self.eps)
+    }
+
+    /// The accumulator's step for a hit: C += colour·T, T = 0 (the pixel is done).
+    pub fn accumulate_hit<S: EventSink>(&self, px: &mut Pixel, colour: [i128; 3], sink: &mut S) {
+        acc::hit(px, colour, &self.u, sink);
+    }
+
+    /// The frame-buffer resolve at frame end: C + background·T.
+    pub fn resolve<S: EventSink>(&self, px: &Pixel, sink: &mut S) -> [f64; 3] {
+        acc::resolve(px, self.bg, &self.u, sink)
+    }
+}
+
+/// Renders `scene` with the bit-true model at architecture `arch` (validated by its loader).
+pub fn render(scene: &Scene, arch: &ArchConfig) -> Result<Render, FxError> {
+    let mut reg = DatapathRegistry::new();
+    let setup = Setup::new(scene, arch, &mut reg)?;
+    let n = setup.pixels();
+    let mut f = Functional {
+        px: vec![setup.pixel_state(); n],
+        done: vec![false; n],
+        tree: DoneTree::new(setup.levels, setup.width, setup.height),
+        n: Counters::default(),
+        children: Vec::new(),
+        leaves: Vec::new(),
+        reg,
+        setup: &setup,
+    };
+    let root = setup.root(&mut f.reg);
+    f.visit(root);
+    let mut image = Frame::new(setup.width, setup.height);
+    for i in 0..n {
+        image.rgb[i] = setup.resolve(&f.px[i], &mut f.reg);
+    }
+    Ok(Render {
+        image,
+        counters: f.n,
+        fixed_point: f.reg.report(),
+    })
+}
+
+/// The functional model's state: the accumulator's pixels and the done-tree.
+struct Functional<'s, 'a> {
+    setup: &'s Setup<'a>,
+    reg: DatapathRegistry,
+    px: Vec<Pixel>,
+    done: Vec<bool>,
+    tree: DoneTree,
+    n: Counters,
+    /// Scratch buffers reused by every expansion.
+    children: Vec<Node>,
+    leaves: Vec<Leaf>,
+}
+
+impl Functional<'_, '_> {
+    fn visit(&mut self, mut node: Node) {
+        self.n.nodes_visited += 1;
+        if self.tree.all_done(node.x0, node.y0, node.size) {
+            self.n.culled_by_done += 1;
+            return;
+        }
+        let crossing = match self.setup.test(&mut node, &mut self.reg, &mut self.n) {
+            Tested::Empty => return,
+            Tested::Kept { crossing } => crossing,
+        };
+        let mark = self.children.len();
+        let lmark = self.leaves.len();
+        self.setup.expand(
+            node,
+            crossing,
+            |_, _, _| true,
+            &mut self.reg,
+            &mut self.n,
+            &mut self.children,
+            &mut self.leaves,
+        );
+        let leaves: Vec<Leaf> = self.leaves.drain(lmark..).collect();
+        for leaf in &leaves {
+            self.deliver(leaf);
+        }
+        let kids: Vec<Node> = self.children.drain(mark..).collect();
+        for child in kids {
+            self.visit(child);
+        }
+    }
+
+    /// Texture unit, shader and accumulator for one leaf, with the done test first.
+    fn deliver(&mut self, leaf: &Leaf) {
+        let i = leaf.pixel();
+        if self.done[i] {
+            return;
+        }
+        let s = self.setup;
+        match leaf {
+            Leaf::Segment { .. } => {
+                let Some(m) = s.sample_media(leaf, &mut self.reg) else {
+                    return;
+                };
+                if s.accumulate_segment(&mut self.px[i], &m, &mut self.reg) {
+                    self.n.early_terminated_pixels += 1;
+                    self.finish(leaf);
+                }
+            }
+            Leaf::Hit { .. } => {
+                self.n.hits += 1;
+                let colour = s.shade_hit(leaf, &mut self.reg);
+                s.accumulate_hit(&mut self.px[i], colour, &mut self.reg);
+                self.finish(leaf);
+            }
+        }
+    }
+
+    fn finish(&mut self, leaf: &Leaf) {
+        let i = leaf.pixel();
+        if !self.done[i] {
+            self.done[i] = true;
+            let (x, y) = leaf.xy();
+            self.tree.mark(x, y);
+        }
+    }
+}

@@ -1,0 +1,17 @@
+//! The Voxel-Volumes pipeline in fixed point.
+//!
+//! * [`arch`] — the architecture config (`configs/arch/*.ron`): word lengths and LUTs of every
+//!   datapath plus the algorithm parameters, validated with located errors.
+//! * [`datapath`] — one module per hardware unit's maths, as pure functions of explicit inputs
+//!   and an event sink. The bit-true functional model calls them, and so will the cycle model,
+//!   so the two cannot drift.
+//! * [`functional`] — the bit-true functional model: the golden model's traversal
+//!   (`vv_ref::golden`) executed with those functions.
+
+pub mod arch;
+pub mod datapath;
+pub mod functional;
+
+pub use arch::{ArchConfig, DatapathConfig, BASELINE_RON, NARROW_RON};
+pub use datapath::Units;
+pub use functional::{render, Render};
