@@ -5,53 +5,7 @@
 //! change a pixel.
 
 use serde::{Deserialize, Serialize};
-
-/// Geometry of a texel cache.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CacheConfig {
-    /// Number of lines (a multiple of `ways`).
-    pub lines: u32,
-    /// Texels per line (a power of two).
-    pub line_texels: u32,
-    /// Associativity (1 = direct mapped; `lines` = fully associative).
-    pub ways: u32,
-}
-
-impl Default for CacheConfig {
-    fn default() -> Self {
-        CacheConfig {
-            lines: 256,
-            line_texels: 16,
-            ways: 4,
-        }
-    }
-}
-
-impl CacheConfig {
-    /// Why this geometry cannot be built, if it cannot.
-    pub fn check(&self) -> Result<(), String> {
-        if self.lines == 0 || self.ways == 0 || self.line_texels == 0 {
-            return Err("lines, ways and line_texels must be ≥ 1".into());
-        }
-        if !self.line_texels.is_power_of_two() {
-            return Err(format!(
-                "line_texels {} is not a power of two",
-                self.line_texels
-            ));
-        }
-        if !self.lines.is_multiple_of(self.ways) {
-            return Err(format!(
-                "lines {} is not a multiple of ways {}",
-                self.lines, self.ways
-            ));
-        }
-        if self.lines > 1 << 20 {
-            return Err("at most 2^20 lines".into());
-        }
-        Ok(())
-    }
-}
+pub use vv_pipeline::timing::CacheConfig;
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct TexelCache {
@@ -134,25 +88,5 @@ mod tests {
         assert!(!c.access(0));
         assert!(!c.access(1));
         assert!(c.access(1));
-    }
-
-    #[test]
-    fn bad_geometry_is_rejected() {
-        let ok = CacheConfig::default();
-        assert!(ok.check().is_ok());
-        assert!(CacheConfig { lines: 0, ..ok }.check().is_err());
-        assert!(CacheConfig {
-            line_texels: 3,
-            ..ok
-        }
-        .check()
-        .is_err());
-        assert!(CacheConfig {
-            lines: 10,
-            ways: 4,
-            ..ok
-        }
-        .check()
-        .is_err());
     }
 }

@@ -10,6 +10,7 @@
 //! hold (1.0 in the transparency word, ε above zero, an integer bit in the coefficients) is
 //! an error at load time rather than a picture that is silently wrong.
 
+use crate::timing::CycleConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use vv_fixed::lut::LutConfig;
@@ -42,6 +43,9 @@ pub struct ArchConfig {
     /// Algorithm parameters shared with the float golden model.
     #[serde(default)]
     pub algorithm: GoldenConfig,
+    /// Timing of the cycle model (never changes a pixel).
+    #[serde(default)]
+    pub cycle: CycleConfig,
 }
 
 /// Word lengths and function units of the pipeline's datapaths (docs/FIXED_POINT.md,
@@ -293,7 +297,7 @@ impl ArchConfig {
         if !a.lod_bias.is_finite() {
             return fail(&["algorithm", "lod_bias"], "must be finite".into());
         }
-        Ok(())
+        self.cycle.validate()
     }
 }
 

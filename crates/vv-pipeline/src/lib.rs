@@ -11,7 +11,9 @@
 pub mod arch;
 pub mod datapath;
 pub mod functional;
+pub mod timing;
 
 pub use arch::{ArchConfig, DatapathConfig, BASELINE_RON, NARROW_RON};
 pub use datapath::Units;
 pub use functional::{render, Render};
+pub use timing::CycleConfig;

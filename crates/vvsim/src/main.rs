@@ -131,12 +131,24 @@ enum Cmd {
     },
 }
 
-/// A user-facing failure: one line, exit code 2.
-struct Fail(String);
+/// A user-facing failure: one line and an exit code (2: bad input; 3: the simulated
+/// hardware deadlocked).
+struct Fail {
+    msg: String,
+    code: u8,
+}
+
+#[allow(non_snake_case)]
+fn Fail(msg: String) -> Fail {
+    Fail { msg, code: 2 }
+}
 
 impl<E: std::fmt::Display> From<E> for Fail {
     fn from(e: E) -> Self {
-        Fail(e.to_string())
+        Fail {
+            msg: e.to_string(),
+            code: 2,
+        }
     }
 }
 
@@ -151,9 +163,9 @@ fn main() -> ExitCode {
     };
     match dispatch(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Fail(msg)) => {
+        Err(Fail { msg, code }) => {
             eprintln!("error: {}", msg.lines().collect::<Vec<_>>().join(" "));
-            ExitCode::from(2)
+            ExitCode::from(code)
         }
     }
 }
@@ -289,8 +301,8 @@ fn golden_config(base: GoldenConfig, a: &GoldenArgs) -> Result<GoldenConfig, Fai
 /// make ε unrepresentable in the arch's transparency format).
 fn fixed_arch(arch: &ArchConfig, cfg: GoldenConfig) -> Result<ArchConfig, Fail> {
     let a = ArchConfig {
-        datapath: arch.datapath,
         algorithm: cfg,
+        ..arch.clone()
     };
     a.validate().map_err(|e| {
         Fail(format!(
@@ -427,9 +439,7 @@ fn heatmap_rgb(a: &[u8], b: &[u8]) -> Vec<u8> {
         .zip(b.chunks_exact(3))
         .flat_map(|(p, q)| {
             let d = (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0);
-            let t = (d as f64 / 16.0).min(1.0);
-            let ramp = |lo: f64| (((t - lo) * 3.0).clamp(0.0, 1.0) * 255.0).round() as u8;
-            [ramp(0.0), ramp(1.0 / 3.0), ramp(2.0 / 3.0)]
+            ramp(d as f64 / 16.0)
         })
         .collect()
 }
@@ -501,31 +511,175 @@ fn error_between(a: &Frame, b: &Frame) -> vv_report::ImageError {
 #[derive(Serialize)]
 struct RunReport {
     scene: String,
+    arch: String,
     width: u32,
     height: u32,
     pixels: u64,
-    golden: GoldenConfig,
-    arch: String,
-    float: vv_ref::Counters,
-    fixed: vv_ref::Counters,
-    truth: Option<vv_truth::Counters>,
-    error: ErrorReport,
+    #[serde(flatten)]
+    cycle: vv_cycle::report::CycleReport,
     fixed_point: vv_pipeline::functional::FixedPointSummary,
+    error: ErrorReport,
+    /// The cycle model's image equals the bit-true functional model's, bit for bit.
+    bit_exact_vs_functional: bool,
+    /// Work of the untimed models.
+    models: Models,
     host: Host,
 }
 
 #[derive(Serialize)]
+struct Models {
+    float: vv_ref::Counters,
+    fixed: vv_ref::Counters,
+    truth: Option<vv_truth::Counters>,
+}
+
+#[derive(Serialize)]
 struct ErrorReport {
-    float_vs_truth: Option<vv_report::ImageError>,
     fixed_vs_float: vv_report::ImageError,
+    float_vs_truth: Option<vv_report::ImageError>,
+    /// The cycle model against the float golden model (equals fixed_vs_float when bit exact).
+    cycle_vs_float: vv_report::ImageError,
 }
 
 #[derive(Serialize)]
 struct Host {
+    /// Wall-clock seconds of the whole run.
     wall_s: f64,
-    float_s: f64,
+    cycle_s: f64,
     fixed_s: f64,
+    float_s: f64,
     truth_s: Option<f64>,
+    /// Simulated cycles per host second (cycle model).
+    cycles_per_s: f64,
+    /// Host time over simulated time at clock_mhz.
+    slowdown: f64,
+}
+
+/// Runs the cycle model; a deadlock is exit code 3 with the watchdog's diagnosis.
+fn cycle_model(setup: &vv_pipeline::functional::Setup<'_>) -> Result<vv_cycle::CycleRun, Fail> {
+    vv_cycle::run(setup).map_err(|e| match e {
+        vv_sim::SimError::Deadlock(_) => Fail {
+            msg: format!("the simulated hardware deadlocked: {e}"),
+            code: 3,
+        },
+        other => Fail(other.to_string()),
+    })
+}
+
+/// Per-pixel cost (node visits at pixel level) as a heatmap, black → red → yellow → white at
+/// the frame's maximum.
+fn write_cost_map(path: &Path, cost: &[u32], w: u32, h: u32) -> Result<(), Fail> {
+    let max = cost.iter().copied().max().unwrap_or(0).max(1) as f64;
+    let rgb: Vec<u8> = cost.iter().flat_map(|&c| ramp(c as f64 / max)).collect();
+    let img = image::RgbImage::from_raw(w, h, rgb)
+        .ok_or_else(|| Fail("cost map size mismatch".into()))?;
+    let tmp = vv_scene::frame::tmp_path(path);
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+/// The colour ramp of heatmaps: t ∈ [0, 1] from black through red and yellow to white.
+fn ramp(t: f64) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0);
+    let r = |lo: f64| (((t - lo) * 3.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+    [r(0.0), r(1.0 / 3.0), r(2.0 / 3.0)]
+}
+
+fn markdown(r: &RunReport) -> String {
+    use std::fmt::Write;
+    let mut m = String::new();
+    let c = &r.cycle;
+    let _ = writeln!(m, "# vvsim run report\n");
+    let _ = writeln!(
+        m,
+        "Scene `{}`, architecture `{}`, {}×{} pixels.\n",
+        r.scene, r.arch, r.width, r.height
+    );
+    let _ = writeln!(m, "| metric | value |\n|---|---|");
+    let _ = writeln!(m, "| cycles | {} |", c.cycles);
+    let _ = writeln!(m, "| clock | {} MHz |", c.clock_mhz);
+    let _ = writeln!(m, "| frames per second | {:.1} |", c.fps);
+    let _ = writeln!(m, "| pipelines | {} |", c.pipelines);
+    let _ = writeln!(
+        m,
+        "| bottleneck | {} ({:.1}% busy) |",
+        c.bottleneck.unit,
+        c.bottleneck.utilization * 100.0
+    );
+    let _ = writeln!(
+        m,
+        "| bit exact vs functional | {} |",
+        r.bit_exact_vs_functional
+    );
+    let e = &r.error.fixed_vs_float;
+    let _ = writeln!(
+        m,
+        "| fixed vs float | PSNR {:.2} dB, max {}, SSIM {:.4} |",
+        e.psnr_db, e.max_abs, e.ssim
+    );
+    if let Some(e) = &r.error.float_vs_truth {
+        let _ = writeln!(
+            m,
+            "| float vs truth | PSNR {:.2} dB, max {}, SSIM {:.4} |",
+            e.psnr_db, e.max_abs, e.ssim
+        );
+    }
+    let _ = writeln!(
+        m,
+        "| fixed-point overflows | {} ({} saturations, {} wraps) |",
+        r.fixed_point.overflows, r.fixed_point.saturations, r.fixed_point.wraps
+    );
+    let _ = writeln!(
+        m,
+        "| host | {:.2} s, {:.0} cycles/s, slowdown {:.0}× |\n",
+        r.host.wall_s, r.host.cycles_per_s, r.host.slowdown
+    );
+    let _ = writeln!(m, "## Units (cycles)\n\n| unit | busy | stalled | starved | idle | utilisation |\n|---|---|---|---|---|---|");
+    for (n, u) in &c.units {
+        let _ = writeln!(
+            m,
+            "| {n} | {} | {} | {} | {} | {:.1}% |",
+            u.busy,
+            u.stalled,
+            u.starved,
+            u.idle,
+            u.utilization * 100.0
+        );
+    }
+    let _ = writeln!(m, "\n## Links\n\n| link | capacity | pushes | refused | max occupancy | mean occupancy |\n|---|---|---|---|---|---|");
+    for (n, f) in &c.fifos {
+        let _ = writeln!(
+            m,
+            "| {n} | {} | {} | {} | {} | {:.2} |",
+            f.capacity, f.pushes, f.refused, f.max_occupancy, f.mean_occupancy
+        );
+    }
+    let _ = writeln!(m, "\n## Skips\n\n| skip | on | saved |\n|---|---|---|");
+    for (n, s) in &c.skips {
+        let saved: Vec<String> = s.saved.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        let _ = writeln!(m, "| {n} | {} | {} |", s.enabled, saved.join(", "));
+    }
+    let w = &c.work;
+    let _ = writeln!(m, "\n## Work\n\n| counter | value |\n|---|---|");
+    for (k, v) in [
+        ("nodes visited", w.nodes.nodes_visited),
+        ("node×object tests", w.nodes.tests),
+        ("culled by test", w.nodes.culled_by_test),
+        ("culled by done-mask", w.nodes.culled_by_done),
+        ("uniform segments", w.nodes.uniform_segments),
+        ("leaf segments", w.nodes.leaf_segments),
+        ("hits", w.nodes.hits),
+        ("early-terminated pixels", w.nodes.early_terminated_pixels),
+        ("dropped in flight", w.dropped_in_flight),
+        ("texels fetched", w.texture.texels_fetched),
+        ("cache hits", w.texture.cache_hits),
+        ("cache misses", w.texture.cache_misses),
+    ] {
+        let _ = writeln!(m, "| {k} | {v} |");
+    }
+    m
 }
 
 fn run(
@@ -539,35 +693,42 @@ fn run(
     let scene = load_scene(args)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let arch = fixed_arch(&arch, cfg)?;
-    std::fs::create_dir_all(out).map_err(|e| Fail(format!("{}: {e}", out.display())))?;
     let mut inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
     inputs.extend(arch_path);
-    for f in [
+    let outputs = [
+        "image.png",
         "float.png",
         "fixed.png",
-        "error.png",
         "truth.png",
+        "error.png",
+        "cost.png",
         "config.ron",
         "report.json",
-    ] {
+        "report.md",
+    ];
+    std::fs::create_dir_all(out).map_err(|e| Fail(format!("{}: {e}", out.display())))?;
+    for f in outputs {
         guard_output(&out.join(f), &inputs)?;
     }
+    let (w, h) = (scene.camera.width, scene.camera.height);
     let start = Instant::now();
-    let float = vv_ref::render(&scene, &cfg);
-    let float_s = start.elapsed().as_secs_f64();
-    float.image.write_png(&out.join("float.png"))?;
+    let t0 = Instant::now();
+    let mut reg = vv_fixed::DatapathRegistry::new();
+    let setup = vv_pipeline::functional::Setup::new(&scene, &arch, &mut reg)?;
+    let cycle = cycle_model(&setup)?;
+    let cycle_s = t0.elapsed().as_secs_f64();
+    cycle.image.write_png(&out.join("image.png"))?;
+    write_cost_map(&out.join("cost.png"), &cycle.cost, w, h)?;
     let t0 = Instant::now();
     let fixed = vv_pipeline::render(&scene, &arch)?;
     let fixed_s = t0.elapsed().as_secs_f64();
     fixed.image.write_png(&out.join("fixed.png"))?;
+    let t0 = Instant::now();
+    let float = vv_ref::render(&scene, &cfg);
+    let float_s = t0.elapsed().as_secs_f64();
+    float.image.write_png(&out.join("float.png"))?;
     let (fa, fb) = (float.image.to_rgb8(), fixed.image.to_rgb8());
-    write_heatmap(
-        &out.join("error.png"),
-        &fa,
-        &fb,
-        scene.camera.width,
-        scene.camera.height,
-    )?;
+    write_heatmap(&out.join("error.png"), &fa, &fb, w, h)?;
     let (truth, truth_s) = if no_truth {
         (None, None)
     } else {
@@ -580,14 +741,12 @@ fn run(
     #[derive(Serialize)]
     struct Resolved<'a> {
         scene: &'a vv_scene::SceneDef,
-        golden: &'a GoldenConfig,
         arch: &'a ArchConfig,
         truth: TruthConfig,
     }
     let resolved = ron::ser::to_string_pretty(
         &Resolved {
             scene: &scene.def,
-            golden: &cfg,
             arch: &arch,
             truth: TruthConfig::default(),
         },
@@ -598,62 +757,85 @@ fn run(
         .scene
         .as_ref()
         .map_or(DEFAULT_SCENE_NAME.to_string(), |p| p.display().to_string());
+    let creport = vv_cycle::report::CycleReport::new(
+        &cycle,
+        &arch.cycle,
+        cfg.early_termination,
+        cfg.uniform_segments,
+    );
+    let simulated_s = cycle.cycles as f64 / (arch.cycle.clock_mhz * 1e6);
     let report = RunReport {
         scene: name,
-        width: scene.camera.width,
-        height: scene.camera.height,
-        pixels: scene.camera.width as u64 * scene.camera.height as u64,
-        golden: cfg,
         arch: arch_name,
+        width: w,
+        height: h,
+        pixels: w as u64 * h as u64,
+        cycle: creport,
+        fixed_point: fixed.summary(),
         error: ErrorReport {
+            fixed_vs_float: error_between(&float.image, &fixed.image),
             float_vs_truth: truth
                 .as_ref()
                 .map(|t| error_between(&t.image, &float.image)),
-            fixed_vs_float: error_between(&float.image, &fixed.image),
+            cycle_vs_float: error_between(&float.image, &cycle.image),
         },
-        fixed_point: fixed.summary(),
-        fixed: fixed.counters.clone(),
-        float: float.counters.clone(),
-        truth: truth.as_ref().map(|t| t.counters.clone()),
+        bit_exact_vs_functional: cycle.image == fixed.image,
+        models: Models {
+            float: float.counters.clone(),
+            fixed: fixed.counters.clone(),
+            truth: truth.as_ref().map(|t| t.counters.clone()),
+        },
         host: Host {
             wall_s: start.elapsed().as_secs_f64(),
-            float_s,
+            cycle_s,
             fixed_s,
+            float_s,
             truth_s,
+            cycles_per_s: cycle.cycles as f64 / cycle_s.max(1e-9),
+            slowdown: cycle_s / simulated_s.max(1e-12),
         },
     };
     write_atomic(
         &out.join("report.json"),
         &serde_json::to_string_pretty(&report)?,
     )?;
-    println!("scene      {}", report.scene);
+    write_atomic(&out.join("report.md"), &markdown(&report))?;
+    let c = &report.cycle;
     println!(
-        "pixels     {} ({}×{})",
-        report.pixels, report.width, report.height
+        "scene        {} ({}×{}), arch {}",
+        report.scene, w, h, report.arch
     );
     println!(
-        "float      {:.3} s, {} node tests",
-        float_s, float.counters.tests
+        "cycles       {} ({:.1} fps at {} MHz, {} pipeline(s))",
+        c.cycles, c.fps, c.clock_mhz, c.pipelines
+    );
+    println!(
+        "bottleneck   {} ({:.1}% busy)",
+        c.bottleneck.unit,
+        c.bottleneck.utilization * 100.0
+    );
+    println!(
+        "bit exact    {} (cycle model vs bit-true functional model)",
+        report.bit_exact_vs_functional
     );
     let e = report.error.fixed_vs_float;
     println!(
-        "fixed      {:.3} s, {} node tests, {} overflows ({})",
-        fixed_s, fixed.counters.tests, report.fixed_point.overflows, report.arch
+        "fixed↔float  PSNR {:.2} dB, max {}, SSIM {:.4}; {} overflows",
+        e.psnr_db, e.max_abs, e.ssim, report.fixed_point.overflows
     );
-    println!(
-        "fixed↔float  PSNR {:.2} dB, max {}, SSIM {:.4}",
-        e.psnr_db, e.max_abs, e.ssim
-    );
-    if let (Some(t), Some(s), Some(e)) = (&truth, truth_s, report.error.float_vs_truth) {
-        println!(
-            "truth      {:.3} s, {} F evaluations",
-            s, t.counters.f_evaluations
-        );
+    if let Some(e) = report.error.float_vs_truth {
         println!(
             "float↔truth  PSNR {:.2} dB, max {}, SSIM {:.4}",
             e.psnr_db, e.max_abs, e.ssim
         );
     }
-    println!("wrote      {}", out.display());
+    println!(
+        "host         {:.2} s (cycle model {:.2} s, {:.2} Mcycles/s, slowdown {:.0}×)",
+        report.host.wall_s,
+        cycle_s,
+        report.host.cycles_per_s / 1e6,
+        report.host.slowdown
+    );
+    println!("wrote        {}", out.display());
     Ok(())
 }

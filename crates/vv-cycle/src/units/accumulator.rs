@@ -1,0 +1,141 @@
+//! The opacity accumulator: eqs. (3.1) and (4) through the accumulator datapath, ε
+//! termination, the done messages back to the subdivision stage, and the frame-buffer resolve
+//! at frame end. Work for a pixel that is already done is dropped and counted: the feedback
+//! path has latency, so some always arrives.
+
+use crate::msg::Msg;
+use std::collections::VecDeque;
+use vv_fixed::NoCount;
+use vv_pipeline::datapath::accumulator::Pixel;
+use vv_pipeline::functional::{Leaf, Setup};
+use vv_ref::Counters;
+use vv_sim::{Ctx, FifoId, Tick, Unit};
+
+pub struct Accumulator<'s, 'a> {
+    setup: &'s Setup<'a>,
+    input: FifoId,
+    done_out: FifoId,
+    /// Every pixel of the frame (a pipeline only ever touches its own tiles' pixels).
+    pub pixels: Vec<Pixel>,
+    pub done: Vec<bool>,
+    outgoing: VecDeque<(u32, u32)>,
+    resolve_per_cycle: u64,
+    own_pixels: u64,
+    resolve_end: Option<u64>,
+    pub counters: Counters,
+    /// Segments and hits that arrived for pixels already done.
+    pub dropped_in_flight: u64,
+}
+
+impl<'s, 'a> Accumulator<'s, 'a> {
+    pub fn new(
+        setup: &'s Setup<'a>,
+        input: FifoId,
+        done_out: FifoId,
+        resolve_per_cycle: u32,
+        own_pixels: u64,
+    ) -> Self {
+        Accumulator {
+            setup,
+            input,
+            done_out,
+            pixels: vec![setup.pixel_state(); setup.pixels()],
+            done: vec![false; setup.pixels()],
+            outgoing: VecDeque::new(),
+            resolve_per_cycle: resolve_per_cycle as u64,
+            own_pixels,
+            resolve_end: None,
+            counters: Counters::default(),
+            dropped_in_flight: 0,
+        }
+    }
+
+    fn finish(&mut self, leaf: &Leaf) {
+        let i = leaf.pixel();
+        self.done[i] = true;
+        self.outgoing.push_back(leaf.xy());
+    }
+}
+
+impl Unit<Msg> for Accumulator<'_, '_> {
+    fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
+        let now = ctx.now();
+        let mut progress = false;
+        let mut stalled = false;
+        while let Some(&(x, y)) = self.outgoing.front() {
+            if ctx.push(self.done_out, Msg::Done { x, y }).is_err() {
+                stalled = true;
+                break;
+            }
+            self.outgoing.pop_front();
+            progress = true;
+        }
+        if let Some(end) = self.resolve_end {
+            if now < end {
+                ctx.wake_at(end);
+                return super::outcome(progress, stalled, true);
+            }
+            return super::outcome(progress, stalled, false);
+        }
+        // Done messages that cannot leave hold the accumulator up (bounded buffer).
+        if self.outgoing.len() < 64 {
+            if let Some(m) = ctx.pop(self.input) {
+                progress = true;
+                match m {
+                    Msg::Work(w) => {
+                        let i = w.leaf.pixel();
+                        if self.done[i] {
+                            self.dropped_in_flight += 1;
+                        } else {
+                            match w.leaf {
+                                Leaf::Segment { .. } => {
+                                    if let Some(med) = &w.medium {
+                                        if self.setup.accumulate_segment(
+                                            &mut self.pixels[i],
+                                            med,
+                                            &mut NoCount,
+                                        ) {
+                                            self.counters.early_terminated_pixels += 1;
+                                            self.finish(&w.leaf);
+                                        }
+                                    }
+                                }
+                                Leaf::Hit { .. } => {
+                                    self.counters.hits += 1;
+                                    self.setup.accumulate_hit(
+                                        &mut self.pixels[i],
+                                        w.colour,
+                                        &mut NoCount,
+                                    );
+                                    self.finish(&w.leaf);
+                                }
+                            }
+                        }
+                    }
+                    Msg::EndOfFrame => {
+                        self.resolve_end =
+                            Some(now + self.own_pixels.div_ceil(self.resolve_per_cycle).max(1));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        super::outcome(progress, stalled, false)
+    }
+
+    fn has_work(&self) -> bool {
+        !self.outgoing.is_empty() || self.resolve_end.is_none()
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "{} done message(s) waiting{}",
+            self.outgoing.len(),
+            if self.resolve_end.is_some() {
+                ", resolving"
+            } else {
+                ""
+            }
+        )
+    }
+}
