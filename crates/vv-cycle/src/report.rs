@@ -142,7 +142,7 @@ impl CycleReport {
                     (
                         "root_tests_saved",
                         if cfg.skips.setup_culling {
-                            cfg.pipelines as u64
+                            cfg.pipelines as u64 - 1
                         } else {
                             0
                         },

@@ -263,7 +263,7 @@ pub enum TextureSource {
         size: [u32; 3],
         #[serde(default = "d_octaves")]
         octaves: u32,
-        /// Lattice cells across the texture for the first octave (a power of two ≤ size).
+        /// Lattice cells across the texture for the first octave (a power of two).
         #[serde(default = "d_cells")]
         cells: u32,
     },

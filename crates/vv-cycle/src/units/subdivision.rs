@@ -146,16 +146,16 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
     }
 
-    /// One expansion of the top of the stack, if it is ready. Returns whether it did one.
-    fn expand_top(&mut self) -> bool {
+    /// One expansion of the top of the stack, if it is ready.
+    fn expand_top(&mut self) -> Expand {
         let Some(top) = self.stack.last() else {
-            return false;
+            return Expand::NotReady;
         };
         let culled = self.tree.all_done(top.x0, top.y0, top.size);
         let result = match top.state {
-            State::InFlight(_) => return false,
+            State::InFlight(_) => return Expand::NotReady,
             State::Untested if !culled && top.node.as_ref().is_some_and(|n| n.needs_test()) => {
-                return false
+                return Expand::NotReady
             }
             State::Untested => None,
             State::Tested(t) => Some(t),
@@ -167,7 +167,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             if result.is_some() && slot.node.as_ref().is_some_and(|n| n.needs_test()) {
                 self.tested_then_culled += 1;
             }
-            return true;
+            return Expand::Done;
         }
         // A node with nothing left to test needs no evaluator pass (as in the functional
         // model, where such a node's test does no bound).
@@ -191,7 +191,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             Tested::Empty if self.bound_test_culling => {
                 self.stack.pop();
                 self.counters.nodes_visited += 1;
-                return true;
+                return Expand::Done;
             }
             Tested::Empty => {
                 // Without bound-test culling an empty node is split in x and y down to pixels,
@@ -199,7 +199,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
                 if node_ref.size == 1 {
                     self.stack.pop();
                     self.counters.nodes_visited += 1;
-                    return true;
+                    return Expand::Done;
                 }
                 false
             }
@@ -208,7 +208,9 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         // Children must fit before the node leaves the stack.
         let max_children = if node_ref.size == 1 { 2 } else { 8 };
         if self.stack.len() - 1 + max_children > self.stack_capacity {
-            return false; // waits for room that only its own expansions can make: see describe()
+            // Only expansions free entries, so a stack this full never drains: the watchdog
+            // reports it (see describe()).
+            return Expand::StackFull;
         }
         let slot = self.stack.pop().expect("top exists");
         let node = *slot.node.expect("node present");
@@ -257,8 +259,15 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
         self.scratch_children = children;
         self.scratch_leaves = leaves;
-        true
+        Expand::Done
     }
+}
+
+enum Expand {
+    Done,
+    NotReady,
+    /// The top's children do not fit in the stack.
+    StackFull,
 }
 
 /// Children of an empty node when bound-test culling is off: four xy quarters inside the image.
@@ -360,10 +369,17 @@ impl Unit<Msg> for Subdivision<'_, '_> {
             }
         }
         for _ in 0..self.nodes_per_cycle {
-            if !self.pending.is_empty() || !self.expand_top() {
+            if !self.pending.is_empty() {
                 break;
             }
-            progress = true;
+            match self.expand_top() {
+                Expand::Done => progress = true,
+                Expand::NotReady => break,
+                Expand::StackFull => {
+                    stalled = true;
+                    break;
+                }
+            }
         }
         // Issue untested nodes from the top of the stack down.
         let mut issued = 0;
@@ -426,7 +442,7 @@ impl Unit<Msg> for Subdivision<'_, '_> {
             .last()
             .map_or("empty".to_string(), |s| format!("{:?}", s.state));
         format!(
-            "stack {}/{} (top {top}), {} at the evaluator, {} leaves waiting",
+            "node stack {}/{} (top {top}; a node needs room for up to 8 children), {} at the evaluator, {} leaves waiting",
             self.stack.len(),
             self.stack_capacity,
             self.outstanding,

@@ -1,0 +1,209 @@
+//! The cycle model end to end: bit exactness, determinism, the paper's texture claim, what
+//! each skip changes, bad architecture files and the watchdog.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use vv_fixed::DatapathRegistry;
+use vv_pipeline::functional::Setup;
+use vv_pipeline::ArchConfig;
+use vv_scene::{Frame, Scene};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scene(name: &str, size: u32) -> Scene {
+    let path = root().join(format!("configs/scenes/{name}.ron"));
+    let src = std::fs::read_to_string(&path).unwrap();
+    Scene::parse(&src, name, path.parent().unwrap(), Some((size, size))).unwrap()
+}
+
+fn baseline() -> ArchConfig {
+    ArchConfig::load(&root().join("configs/arch/baseline.ron")).unwrap()
+}
+
+struct Out {
+    image: Frame,
+    cycles: u64,
+    work: vv_cycle::Work,
+    ticks: u64,
+}
+
+fn cycle(s: &Scene, a: &ArchConfig) -> Out {
+    let mut reg = DatapathRegistry::new();
+    let setup = Setup::new(s, a, &mut reg).unwrap();
+    let r = vv_cycle::run(&setup).unwrap();
+    Out {
+        image: r.image,
+        cycles: r.cycles,
+        work: r.work,
+        ticks: r.stats.unit_ticks,
+    }
+}
+
+fn max_level_diff(a: &Frame, b: &Frame) -> u8 {
+    a.to_rgb8()
+        .iter()
+        .zip(b.to_rgb8())
+        .map(|(x, y)| x.abs_diff(y))
+        .max()
+        .unwrap_or(0)
+}
+
+#[test]
+fn textured_cloud_costs_at_most_15_percent_more() {
+    let a = baseline();
+    let t = cycle(&scene("figure4", 64), &a);
+    let u = cycle(&scene("figure4-untextured", 64), &a);
+    let ratio = t.cycles as f64 / u.cycles as f64;
+    eprintln!("figure4 textured {} / untextured {} = {ratio:.4}", t.cycles, u.cycles);
+    assert!(t.work.texture.texels_fetched > 0 && u.work.texture.texels_fetched == 0);
+    assert!(ratio <= 1.15, "textured / untextured = {ratio}");
+    // And it is a real cost, not a free ride: the textured frame does fetch and miss.
+    assert!(t.work.texture.cache_misses > 0);
+}
+
+#[test]
+fn skips_move_cycles_the_right_way_and_keep_the_image() {
+    let base = baseline();
+    let fig = scene("figure4", 48);
+    let fog = scene("fog", 48);
+    let on_fig = cycle(&fig, &base);
+    let on_fog = cycle(&fog, &base);
+    let with = |f: &dyn Fn(&mut ArchConfig)| {
+        let mut a = base.clone();
+        f(&mut a);
+        a
+    };
+    // Exact skips: the image does not change at all.
+    let off = cycle(&fig, &with(&|a| a.cycle.skips.setup_culling = false));
+    assert_eq!(off.image, on_fig.image);
+    assert!(off.cycles >= on_fig.cycles);
+    assert_eq!(on_fig.work.setup_culled_objects, 0);
+    let off = cycle(&fig, &with(&|a| a.cycle.skips.bound_test_culling = false));
+    assert_eq!(off.image, on_fig.image);
+    assert!(off.cycles > on_fig.cycles, "{} vs {}", off.cycles, on_fig.cycles);
+    let off = cycle(&fig, &with(&|a| a.cycle.skips.texture_bypass = false));
+    assert_eq!(off.image, on_fig.image);
+    assert!(off.cycles >= on_fig.cycles);
+    assert_eq!(off.work.texture.bypassed, 0);
+    assert!(on_fig.work.texture.bypassed > 0);
+    let off = cycle(&fig, &with(&|a| a.cycle.skips.smart_ticking = false));
+    assert_eq!(off.image, on_fig.image);
+    assert_eq!(off.cycles, on_fig.cycles, "smart ticking must not change timing");
+    assert!(off.ticks > 2 * on_fig.ticks, "{} vs {}", off.ticks, on_fig.ticks);
+    // ε termination: fewer cycles with it, and no pixel moves by more than ε.
+    let off = cycle(&fog, &with(&|a| a.algorithm.early_termination = false));
+    assert!(off.cycles > on_fog.cycles, "{} vs {}", off.cycles, on_fog.cycles);
+    assert!(on_fog.work.nodes.early_terminated_pixels > 0);
+    let eps_levels = (base.algorithm.epsilon * 255.0).ceil() as u8 + 1;
+    assert!(max_level_diff(&off.image, &on_fog.image) <= eps_levels);
+    // Uniform segments: far fewer cycles; the image moves by less than the algorithmic error
+    // the golden model already has against the ground truth.
+    let cloud = scene("cloud", 32);
+    let on = cycle(&cloud, &base);
+    let off = cycle(&cloud, &with(&|a| a.algorithm.uniform_segments = false));
+    assert!(off.cycles > 2 * on.cycles, "{} vs {}", off.cycles, on.cycles);
+    let truth = vv_truth::render(&cloud, &vv_truth::TruthConfig::default());
+    let golden = vv_ref::render(&cloud, &base.algorithm);
+    let bound = max_level_diff(&golden.image, &truth.image).max(1);
+    assert!(max_level_diff(&off.image, &on.image) <= bound);
+}
+
+#[test]
+fn more_hardware_is_faster() {
+    let s = scene("figure4", 48);
+    let load = |n: &str| ArchConfig::load(&root().join(format!("configs/arch/{n}.ron"))).unwrap();
+    let min = cycle(&s, &load("minimal"));
+    let base = cycle(&s, &load("baseline"));
+    let wide = cycle(&s, &load("wide"));
+    assert_eq!(min.image, base.image);
+    assert_eq!(wide.image, base.image);
+    assert!(min.cycles > base.cycles && base.cycles > wide.cycles, "{} {} {}", min.cycles, base.cycles, wide.cycles);
+    // More evaluator lanes shorten an evaluator-bound frame.
+    let mut a = load("baseline");
+    a.cycle.units.evaluator_lanes = 1;
+    let one = cycle(&s, &a);
+    assert!(one.cycles > base.cycles);
+}
+
+fn vvsim(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_vvsim")).args(args).output().unwrap()
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vvsim-cycle-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn strip_host(mut v: serde_json::Value) -> serde_json::Value {
+    v.as_object_mut().unwrap().remove("host");
+    v
+}
+
+#[test]
+fn run_reports_are_reproducible_and_complete() {
+    let (a, b) = (tmpdir("a"), tmpdir("b"));
+    for d in [&a, &b] {
+        let o = vvsim(&["run", "--out", d.to_str().unwrap(), "--width", "32", "--height", "32", "--no-truth"]);
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap()
+    };
+    let (ra, rb) = (read(&a), read(&b));
+    assert_eq!(strip_host(ra.clone()), strip_host(rb));
+    for k in [
+        "cycles", "clock_mhz", "fps", "pixels", "units", "fifos", "work", "skips", "fixed_point",
+        "bottleneck", "error", "bit_exact_vs_functional", "host",
+    ] {
+        assert!(ra.get(k).is_some(), "report.json lacks {k}");
+    }
+    assert_eq!(ra["bit_exact_vs_functional"], true);
+    let cycles = ra["cycles"].as_u64().unwrap();
+    for (name, u) in ra["units"].as_object().unwrap() {
+        let sum: u64 = ["busy", "stalled", "starved", "idle"].iter().map(|k| u[k].as_u64().unwrap()).sum();
+        assert_eq!(sum, cycles, "unit {name}");
+    }
+    for k in ["nodes_visited", "tests", "culled_by_test", "culled_by_done", "uniform_segments", "leaf_segments", "hits", "early_terminated_pixels", "dropped_in_flight", "texels_fetched", "cache_hits", "cache_misses"] {
+        assert!(ra["work"].get(k).is_some(), "work lacks {k}");
+    }
+    for f in ["image.png", "float.png", "fixed.png", "error.png", "cost.png", "config.ron", "report.md"] {
+        assert!(a.join(f).exists(), "{f}");
+    }
+    // The resolved configuration is a loadable architecture again.
+    let cfg = std::fs::read_to_string(a.join("config.ron")).unwrap();
+    assert!(cfg.contains("cycle") && cfg.contains("evaluator_lanes"));
+}
+
+#[test]
+fn bad_arch_files_exit_2_and_deadlocks_exit_3() {
+    let base = std::fs::read_to_string(root().join("configs/arch/baseline.ron")).unwrap();
+    let d = tmpdir("arch");
+    for (from, to, field) in [
+        ("subdivision_to_evaluator: (capacity: 8", "subdivision_to_evaluator: (capacity: 0", "cycle.links.subdivision_to_evaluator.capacity"),
+        ("evaluator_lanes: 4", "evaluator_lanes: 0", "cycle.units.evaluator_lanes"),
+        ("pipelines: 1", "pipelines: 1, turbo: true", "turbo"),
+        ("tile_size: 16", "tile_size: 12", "cycle.tile_size"),
+    ] {
+        assert!(base.contains(from), "{from}");
+        let f = d.join("bad.ron");
+        std::fs::write(&f, base.replacen(from, to, 1)).unwrap();
+        let o = vvsim(&["check", "--arch", f.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("bad.ron:") && err.contains(field), "{field}: {err}");
+        let key = from.split(':').next().unwrap().trim();
+        let line = base.lines().position(|l| l.trim_start().starts_with(key)).unwrap() + 1;
+        assert!(err.contains(&format!("bad.ron:{line}:")), "line {line}: {err}");
+    }
+    let dl = root().join("tests/data/deadlock-arch.ron");
+    let out = d.join("out");
+    let o = vvsim(&["run", "--arch", dl.to_str().unwrap(), "--out", out.to_str().unwrap(), "--width", "32", "--height", "32", "--no-truth"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("deadlock") && err.contains("p0.subdivision") && err.contains("node stack"), "{err}");
+    assert!(!err.contains("panicked"));
+}
