@@ -56,7 +56,10 @@ fn textured_cloud_costs_at_most_15_percent_more() {
     let t = cycle(&scene("figure4", 64), &a);
     let u = cycle(&scene("figure4-untextured", 64), &a);
     let ratio = t.cycles as f64 / u.cycles as f64;
-    eprintln!("figure4 textured {} / untextured {} = {ratio:.4}", t.cycles, u.cycles);
+    eprintln!(
+        "figure4 textured {} / untextured {} = {ratio:.4}",
+        t.cycles, u.cycles
+    );
     assert!(t.work.texture.texels_fetched > 0 && u.work.texture.texels_fetched == 0);
     assert!(ratio <= 1.15, "textured / untextured = {ratio}");
     // And it is a real cost, not a free ride: the textured frame does fetch and miss.
@@ -82,7 +85,12 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
     assert_eq!(on_fig.work.setup_culled_objects, 0);
     let off = cycle(&fig, &with(&|a| a.cycle.skips.bound_test_culling = false));
     assert_eq!(off.image, on_fig.image);
-    assert!(off.cycles > on_fig.cycles, "{} vs {}", off.cycles, on_fig.cycles);
+    assert!(
+        off.cycles > on_fig.cycles,
+        "{} vs {}",
+        off.cycles,
+        on_fig.cycles
+    );
     let off = cycle(&fig, &with(&|a| a.cycle.skips.texture_bypass = false));
     assert_eq!(off.image, on_fig.image);
     assert!(off.cycles >= on_fig.cycles);
@@ -90,11 +98,24 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
     assert!(on_fig.work.texture.bypassed > 0);
     let off = cycle(&fig, &with(&|a| a.cycle.skips.smart_ticking = false));
     assert_eq!(off.image, on_fig.image);
-    assert_eq!(off.cycles, on_fig.cycles, "smart ticking must not change timing");
-    assert!(off.ticks > 2 * on_fig.ticks, "{} vs {}", off.ticks, on_fig.ticks);
+    assert_eq!(
+        off.cycles, on_fig.cycles,
+        "smart ticking must not change timing"
+    );
+    assert!(
+        off.ticks > 2 * on_fig.ticks,
+        "{} vs {}",
+        off.ticks,
+        on_fig.ticks
+    );
     // ε termination: fewer cycles with it, and no pixel moves by more than ε.
     let off = cycle(&fog, &with(&|a| a.algorithm.early_termination = false));
-    assert!(off.cycles > on_fog.cycles, "{} vs {}", off.cycles, on_fog.cycles);
+    assert!(
+        off.cycles > on_fog.cycles,
+        "{} vs {}",
+        off.cycles,
+        on_fog.cycles
+    );
     assert!(on_fog.work.nodes.early_terminated_pixels > 0);
     let eps_levels = (base.algorithm.epsilon * 255.0).ceil() as u8 + 1;
     assert!(max_level_diff(&off.image, &on_fog.image) <= eps_levels);
@@ -103,7 +124,12 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
     let cloud = scene("cloud", 32);
     let on = cycle(&cloud, &base);
     let off = cycle(&cloud, &with(&|a| a.algorithm.uniform_segments = false));
-    assert!(off.cycles > 2 * on.cycles, "{} vs {}", off.cycles, on.cycles);
+    assert!(
+        off.cycles > 2 * on.cycles,
+        "{} vs {}",
+        off.cycles,
+        on.cycles
+    );
     let truth = vv_truth::render(&cloud, &vv_truth::TruthConfig::default());
     let golden = vv_ref::render(&cloud, &base.algorithm);
     let bound = max_level_diff(&golden.image, &truth.image).max(1);
@@ -119,7 +145,13 @@ fn more_hardware_is_faster() {
     let wide = cycle(&s, &load("wide"));
     assert_eq!(min.image, base.image);
     assert_eq!(wide.image, base.image);
-    assert!(min.cycles > base.cycles && base.cycles > wide.cycles, "{} {} {}", min.cycles, base.cycles, wide.cycles);
+    assert!(
+        min.cycles > base.cycles && base.cycles > wide.cycles,
+        "{} {} {}",
+        min.cycles,
+        base.cycles,
+        wide.cycles
+    );
     // More evaluator lanes shorten an evaluator-bound frame.
     let mut a = load("baseline");
     a.cycle.units.evaluator_lanes = 1;
@@ -128,7 +160,10 @@ fn more_hardware_is_faster() {
 }
 
 fn vvsim(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_vvsim")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_vvsim"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn tmpdir(tag: &str) -> PathBuf {
@@ -147,8 +182,22 @@ fn strip_host(mut v: serde_json::Value) -> serde_json::Value {
 fn run_reports_are_reproducible_and_complete() {
     let (a, b) = (tmpdir("a"), tmpdir("b"));
     for d in [&a, &b] {
-        let o = vvsim(&["run", "--out", d.to_str().unwrap(), "--width", "32", "--height", "32", "--no-truth"]);
-        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        let o = vvsim(&[
+            "run",
+            "--out",
+            d.to_str().unwrap(),
+            "--width",
+            "32",
+            "--height",
+            "32",
+            "--no-truth",
+        ]);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     let read = |d: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap()
@@ -156,21 +205,56 @@ fn run_reports_are_reproducible_and_complete() {
     let (ra, rb) = (read(&a), read(&b));
     assert_eq!(strip_host(ra.clone()), strip_host(rb));
     for k in [
-        "cycles", "clock_mhz", "fps", "pixels", "units", "fifos", "work", "skips", "fixed_point",
-        "bottleneck", "error", "bit_exact_vs_functional", "host",
+        "cycles",
+        "clock_mhz",
+        "fps",
+        "pixels",
+        "units",
+        "fifos",
+        "work",
+        "skips",
+        "fixed_point",
+        "bottleneck",
+        "error",
+        "bit_exact_vs_functional",
+        "host",
     ] {
         assert!(ra.get(k).is_some(), "report.json lacks {k}");
     }
     assert_eq!(ra["bit_exact_vs_functional"], true);
     let cycles = ra["cycles"].as_u64().unwrap();
     for (name, u) in ra["units"].as_object().unwrap() {
-        let sum: u64 = ["busy", "stalled", "starved", "idle"].iter().map(|k| u[k].as_u64().unwrap()).sum();
+        let sum: u64 = ["busy", "stalled", "starved", "idle"]
+            .iter()
+            .map(|k| u[k].as_u64().unwrap())
+            .sum();
         assert_eq!(sum, cycles, "unit {name}");
     }
-    for k in ["nodes_visited", "tests", "culled_by_test", "culled_by_done", "uniform_segments", "leaf_segments", "hits", "early_terminated_pixels", "dropped_in_flight", "texels_fetched", "cache_hits", "cache_misses"] {
+    for k in [
+        "nodes_visited",
+        "tests",
+        "culled_by_test",
+        "culled_by_done",
+        "uniform_segments",
+        "leaf_segments",
+        "hits",
+        "early_terminated_pixels",
+        "dropped_in_flight",
+        "texels_fetched",
+        "cache_hits",
+        "cache_misses",
+    ] {
         assert!(ra["work"].get(k).is_some(), "work lacks {k}");
     }
-    for f in ["image.png", "float.png", "fixed.png", "error.png", "cost.png", "config.ron", "report.md"] {
+    for f in [
+        "image.png",
+        "float.png",
+        "fixed.png",
+        "error.png",
+        "cost.png",
+        "config.ron",
+        "report.md",
+    ] {
         assert!(a.join(f).exists(), "{f}");
     }
     // The resolved configuration is a loadable architecture again.
@@ -183,8 +267,16 @@ fn bad_arch_files_exit_2_and_deadlocks_exit_3() {
     let base = std::fs::read_to_string(root().join("configs/arch/baseline.ron")).unwrap();
     let d = tmpdir("arch");
     for (from, to, field) in [
-        ("subdivision_to_evaluator: (capacity: 8", "subdivision_to_evaluator: (capacity: 0", "cycle.links.subdivision_to_evaluator.capacity"),
-        ("evaluator_lanes: 4", "evaluator_lanes: 0", "cycle.units.evaluator_lanes"),
+        (
+            "subdivision_to_evaluator: (capacity: 8",
+            "subdivision_to_evaluator: (capacity: 0",
+            "cycle.links.subdivision_to_evaluator.capacity",
+        ),
+        (
+            "evaluator_lanes: 4",
+            "evaluator_lanes: 0",
+            "cycle.units.evaluator_lanes",
+        ),
         ("pipelines: 1", "pipelines: 1, turbo: true", "turbo"),
         ("tile_size: 16", "tile_size: 12", "cycle.tile_size"),
     ] {
@@ -194,16 +286,40 @@ fn bad_arch_files_exit_2_and_deadlocks_exit_3() {
         let o = vvsim(&["check", "--arch", f.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains("bad.ron:") && err.contains(field), "{field}: {err}");
+        assert!(
+            err.contains("bad.ron:") && err.contains(field),
+            "{field}: {err}"
+        );
         let key = from.split(':').next().unwrap().trim();
-        let line = base.lines().position(|l| l.trim_start().starts_with(key)).unwrap() + 1;
-        assert!(err.contains(&format!("bad.ron:{line}:")), "line {line}: {err}");
+        let line = base
+            .lines()
+            .position(|l| l.trim_start().starts_with(key))
+            .unwrap()
+            + 1;
+        assert!(
+            err.contains(&format!("bad.ron:{line}:")),
+            "line {line}: {err}"
+        );
     }
     let dl = root().join("tests/data/deadlock-arch.ron");
     let out = d.join("out");
-    let o = vvsim(&["run", "--arch", dl.to_str().unwrap(), "--out", out.to_str().unwrap(), "--width", "32", "--height", "32", "--no-truth"]);
+    let o = vvsim(&[
+        "run",
+        "--arch",
+        dl.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "32",
+        "--no-truth",
+    ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(3), "{err}");
-    assert!(err.contains("deadlock") && err.contains("p0.subdivision") && err.contains("node stack"), "{err}");
+    assert!(
+        err.contains("deadlock") && err.contains("p0.subdivision") && err.contains("node stack"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"));
 }

@@ -18,10 +18,12 @@ use crate::arch::ArchConfig;
 use crate::datapath::accumulator::{self as acc, DepthMap, Pixel};
 use crate::datapath::evaluator::{self as ev, Class, FxQuadric, Half};
 use crate::datapath::{shader, texture, Units};
-use glam::{DMat4, DVec3, DVec4};
+use glam::{DVec3, DVec4};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use vv_fixed::{DatapathRegistry, DatapathReport, EventSink, FxError};
+use vv_ref::screen::{levels, node_box, screen_objects, w4_at, w4_range, ScreenObject};
+pub use vv_ref::DoneTree;
 use vv_ref::{Counters, LocalQuadric, WMode};
 use vv_scene::{Frame, Scene};
 
@@ -59,12 +61,6 @@ impl Render {
             datapaths: self.fixed_point.clone(),
         }
     }
-}
-
-struct ScreenObject {
-    quadrics: Vec<DMat4>,
-    amplitudes: Vec<f64>,
-    w4_centre: Vec<f64>,
 }
 
 /// An object in a node's mask: known inside (no coefficients), or possibly crossing with its
@@ -157,51 +153,6 @@ pub enum Tested {
     Kept { crossing: bool },
 }
 
-/// Done counts per quadtree square (as in the golden model): a node whose pixels are all done
-/// is culled at once. The cycle model's subdivision stage keeps its own copy, fed by the
-/// accumulator's done messages.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DoneTree {
-    side: u32,
-    counts: Vec<Vec<u32>>,
-    caps: Vec<Vec<u32>>,
-}
-
-impl DoneTree {
-    pub fn new(levels: u32, w: u32, h: u32) -> DoneTree {
-        let side = 1u32 << levels;
-        let mut counts = Vec::new();
-        let mut caps = Vec::new();
-        for l in 0..=levels {
-            let n = (side >> l) as usize;
-            let mut cap = vec![0u32; n * n];
-            for y in 0..h {
-                for x in 0..w {
-                    cap[(y >> l) as usize * n + (x >> l) as usize] += 1;
-                }
-            }
-            counts.push(vec![0; n * n]);
-            caps.push(cap);
-        }
-        DoneTree { side, counts, caps }
-    }
-
-    /// Records pixel (x, y) as done (once per pixel).
-    pub fn mark(&mut self, x: u32, y: u32) {
-        for (l, c) in self.counts.iter_mut().enumerate() {
-            let n = (self.side >> l) as usize;
-            c[(y >> l) as usize * n + (x >> l) as usize] += 1;
-        }
-    }
-
-    pub fn all_done(&self, x0: u32, y0: u32, size: u32) -> bool {
-        let l = size.trailing_zeros() as usize;
-        let n = (self.side >> l) as usize;
-        let i = (y0 >> l) as usize * n + (x0 >> l) as usize;
-        self.caps[l][i] > 0 && self.counts[l][i] == self.caps[l][i]
-    }
-}
-
 /// Everything the host prepares for a frame, read-only while the frame renders: screen-space
 /// objects, the depth map, per-pixel 1/cos, ε and background words, and the datapath units.
 pub struct Setup<'a> {
@@ -232,26 +183,8 @@ impl<'a> Setup<'a> {
     ) -> Result<Setup<'a>, FxError> {
         let cam = &scene.camera;
         let (w, h) = (cam.width, cam.height);
-        let levels = 32 - (w.max(h) - 1).leading_zeros();
-        let objects = scene
-            .objects
-            .iter()
-            .map(|o| {
-                let mut quadrics = vec![o.form.base.transformed_by_inverse(&cam.c_inv).m];
-                let mut amplitudes = Vec::new();
-                let mut w4_centre = Vec::new();
-                for p in &o.form.perturbations {
-                    quadrics.push(p.q.transformed_by_inverse(&cam.c_inv).m);
-                    amplitudes.push(p.amplitude);
-                    w4_centre.push(cam.world_to_screen(p.centre).1.powi(4));
-                }
-                ScreenObject {
-                    quadrics,
-                    amplitudes,
-                    w4_centre,
-                }
-            })
-            .collect::<Vec<_>>();
+        let levels = levels(w, h);
+        let objects = screen_objects(scene);
         let u = Units::new(&arch.datapath, reg)?;
         let map = acc::depth_map(cam, &u, reg);
         let mut inv_cos = Vec::with_capacity((w * h) as usize);
@@ -325,26 +258,12 @@ impl<'a> Setup<'a> {
     }
 
     fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
-        let s = node.size as f64 / 2.0;
-        let cz = (node.z0 + node.z1) as f64 / 2.0 * self.zscale;
-        let hz = (node.z1 - node.z0) as f64 / 2.0 * self.zscale;
-        let hxy = if node.size == 1 { 0.0 } else { s };
-        (
-            DVec3::new(node.x0 as f64 + s, node.y0 as f64 + s, cz),
-            DVec3::new(hxy, hxy, hz),
-        )
+        node_box(node.x0, node.y0, node.size, node.z0, node.z1, self.zscale)
     }
 
     fn w4_range(&self, node: &Node) -> (f64, f64) {
         let (c, h) = self.geometry(node);
-        let g = self.g;
-        let gc = g.x * c.x + g.y * c.y + g.z * c.z + g.w;
-        let spread = g.x.abs() * h.x + g.y.abs() * h.y + g.z.abs() * h.z;
-        let (gmin, gmax) = (gc - spread, gc + spread);
-        if gmin <= 0.0 {
-            return (0.0, f64::INFINITY);
-        }
-        ((1.0 / gmax).powi(4), (1.0 / gmin).powi(4))
+        w4_range(self.g, c, h)
     }
 
     fn classify<S: EventSink>(
@@ -381,8 +300,7 @@ impl<'a> Setup<'a> {
     fn centre_value<S: EventSink>(&self, e: &Entry, node: &Node, sink: &mut S) -> i128 {
         let o = &self.objects[e.id];
         let (c, _) = self.geometry(node);
-        let g = self.g;
-        let w4c = (1.0 / (g.x * c.x + g.y * c.y + g.z * c.z + g.w)).powi(4);
+        let w4c = w4_at(self.g, c);
         let factors: Vec<f64> = o
             .amplitudes
             .iter()

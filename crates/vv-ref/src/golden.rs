@@ -8,7 +8,8 @@
 //! pixels, and becomes one uniform segment per pixel however long it is.
 
 use crate::local::LocalQuadric;
-use glam::{DMat4, DVec3};
+use crate::screen::{levels, node_box, screen_objects, w4_at, w4_range, DoneTree, ScreenObject};
+use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use vv_scene::quadric::r_cubed;
 use vv_scene::{Frame, Scene};
@@ -115,14 +116,6 @@ pub fn free_form_range(
     (lo, hi)
 }
 
-struct ScreenObject {
-    /// Screen-space base quadric and perturbation quadrics.
-    quadrics: Vec<DMat4>,
-    amplitudes: Vec<f64>,
-    /// w⁴ at each perturbation's centre (for `WMode::Centre`).
-    w4_centre: Vec<f64>,
-}
-
 #[derive(Clone)]
 struct Entry {
     id: usize,
@@ -147,47 +140,6 @@ enum Class {
     Crossing,
 }
 
-/// Done counts per quadtree square, so a node whose pixels are all done is culled at once.
-struct DoneTree {
-    side: u32,
-    counts: Vec<Vec<u32>>,
-    caps: Vec<Vec<u32>>,
-}
-
-impl DoneTree {
-    fn new(levels: u32, w: u32, h: u32) -> DoneTree {
-        let side = 1u32 << levels;
-        let mut counts = Vec::new();
-        let mut caps = Vec::new();
-        for l in 0..=levels {
-            let n = (side >> l) as usize;
-            let mut cap = vec![0u32; n * n];
-            for y in 0..h {
-                for x in 0..w {
-                    cap[(y >> l) as usize * n + (x >> l) as usize] += 1;
-                }
-            }
-            counts.push(vec![0; n * n]);
-            caps.push(cap);
-        }
-        DoneTree { side, counts, caps }
-    }
-
-    fn mark(&mut self, x: u32, y: u32) {
-        for (l, c) in self.counts.iter_mut().enumerate() {
-            let n = (self.side >> l) as usize;
-            c[(y >> l) as usize * n + (x >> l) as usize] += 1;
-        }
-    }
-
-    fn all_done(&self, x0: u32, y0: u32, size: u32) -> bool {
-        let l = size.trailing_zeros() as usize;
-        let n = (self.side >> l) as usize;
-        let i = (y0 >> l) as usize * n + (x0 >> l) as usize;
-        self.caps[l][i] > 0 && self.counts[l][i] == self.caps[l][i]
-    }
-}
-
 struct Golden<'a> {
     scene: &'a Scene,
     cfg: GoldenConfig,
@@ -208,27 +160,9 @@ struct Golden<'a> {
 pub fn render(scene: &Scene, cfg: &GoldenConfig) -> Render {
     let cam = &scene.camera;
     let (w, h) = (cam.width, cam.height);
-    let levels = 32 - (w.max(h) - 1).leading_zeros();
+    let levels = levels(w, h);
     let side = 1u32 << levels;
-    let objects = scene
-        .objects
-        .iter()
-        .map(|o| {
-            let mut quadrics = vec![o.form.base.transformed_by_inverse(&cam.c_inv).m];
-            let mut amplitudes = Vec::new();
-            let mut w4_centre = Vec::new();
-            for p in &o.form.perturbations {
-                quadrics.push(p.q.transformed_by_inverse(&cam.c_inv).m);
-                amplitudes.push(p.amplitude);
-                w4_centre.push(cam.world_to_screen(p.centre).1.powi(4));
-            }
-            ScreenObject {
-                quadrics,
-                amplitudes,
-                w4_centre,
-            }
-        })
-        .collect::<Vec<_>>();
+    let objects = screen_objects(scene);
     let n = (w * h) as usize;
     let mut g = Golden {
         scene,
@@ -300,26 +234,12 @@ impl Golden<'_> {
     /// Range of w⁴ over the node (w = 1/g(p), g affine).
     fn w4_range(&self, node: &Node) -> (f64, f64) {
         let (c, h) = self.geometry(node);
-        let g = self.g;
-        let gc = g.x * c.x + g.y * c.y + g.z * c.z + g.w;
-        let spread = g.x.abs() * h.x + g.y.abs() * h.y + g.z.abs() * h.z;
-        let (gmin, gmax) = (gc - spread, gc + spread);
-        if gmin <= 0.0 {
-            return (0.0, f64::INFINITY);
-        }
-        ((1.0 / gmax).powi(4), (1.0 / gmin).powi(4))
+        w4_range(self.g, c, h)
     }
 
     /// Centre and half-extents of a node in screen space (half-extent 0 in x, y on the ray).
     fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
-        let s = node.size as f64 / 2.0;
-        let cz = (node.z0 + node.z1) as f64 / 2.0 * self.zscale;
-        let hz = (node.z1 - node.z0) as f64 / 2.0 * self.zscale;
-        let hxy = if node.size == 1 { 0.0 } else { s };
-        (
-            DVec3::new(node.x0 as f64 + s, node.y0 as f64 + s, cz),
-            DVec3::new(hxy, hxy, hz),
-        )
+        node_box(node.x0, node.y0, node.size, node.z0, node.z1, self.zscale)
     }
 
     fn classify(&mut self, e: &Entry, w4: (f64, f64)) -> Class {
@@ -347,8 +267,7 @@ impl Golden<'_> {
     fn centre_value(&self, e: &Entry, node: &Node) -> f64 {
         let o = &self.objects[e.id];
         let (c, _) = self.geometry(node);
-        let g = self.g;
-        let w4c = (1.0 / (g.x * c.x + g.y * c.y + g.z * c.z + g.w)).powi(4);
+        let w4c = w4_at(self.g, c);
         let mut f = e.q[0].c;
         for (i, &amp) in o.amplitudes.iter().enumerate() {
             let w4 = match self.cfg.w_mode {

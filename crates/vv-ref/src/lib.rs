@@ -4,6 +4,8 @@
 
 pub mod golden;
 pub mod local;
+pub mod screen;
 
 pub use golden::{render, Counters, GoldenConfig, Render, WMode};
 pub use local::LocalQuadric;
+pub use screen::DoneTree;

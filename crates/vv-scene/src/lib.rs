@@ -99,6 +99,32 @@ impl Material {
     pub fn is_opaque(&self) -> bool {
         matches!(self, Material::Opaque { .. })
     }
+
+    /// Extinction per world unit and colour of this medium given its texel colour (None when
+    /// untextured): σ = density · opac(texel), colour = material colour ∘ texel colour, with
+    /// opac = (R+G+B)/3 or 1 − that (paper §4). Opaque materials have no medium.
+    pub fn medium_of_texel(&self, texel: Option<[f64; 3]>) -> (f64, DVec3) {
+        let Material::Translucent {
+            color,
+            density,
+            opacity,
+            ..
+        } = *self
+        else {
+            return (0.0, DVec3::ZERO);
+        };
+        match texel {
+            None => (density, color),
+            Some(t) => {
+                let mean = (t[0] + t[1] + t[2]) / 3.0;
+                let opac = match opacity {
+                    OpacityFrom::Proportional => mean,
+                    OpacityFrom::Inverse => 1.0 - mean,
+                };
+                (density * opac, color * DVec3::from(t))
+            }
+        }
+    }
 }
 
 /// A free form with its material, in world space.
@@ -192,29 +218,15 @@ impl Scene {
     }
 
     /// Extinction per world unit and colour of a translucent object's medium at `x`, with the
-    /// texture (if any) read at level of detail `lod`: σ = density · opac(texel),
-    /// colour = material colour ∘ texel colour.
+    /// texture (if any) read at level of detail `lod` (see [`Material::medium_of_texel`]).
     pub fn medium(&self, material: &Material, x: DVec3, lod: f64) -> (f64, DVec3) {
-        match *material {
+        let texel = match *material {
             Material::Translucent {
-                color,
-                density,
-                texture,
-                opacity,
-            } => match texture {
-                None => (density, color),
-                Some(t) => {
-                    let tex = self.textures[t].sample(x, lod);
-                    let mean = (tex[0] + tex[1] + tex[2]) / 3.0;
-                    let opac = match opacity {
-                        OpacityFrom::Proportional => mean,
-                        OpacityFrom::Inverse => 1.0 - mean,
-                    };
-                    (density * opac, color * DVec3::from(tex))
-                }
-            },
-            Material::Opaque { .. } => (0.0, DVec3::ZERO),
-        }
+                texture: Some(t), ..
+            } => Some(self.textures[t].sample(x, lod)),
+            _ => None,
+        };
+        material.medium_of_texel(texel)
     }
 
     /// The level of detail at which `material`'s texture covers `extent` world units.

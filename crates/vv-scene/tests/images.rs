@@ -66,7 +66,10 @@ fn bad_layers_are_located() {
         let e = Scene::parse(&scene_with(files), "img.ron", &d, None)
             .unwrap_err()
             .to_string();
-        assert!(e.starts_with("img.ron:5:") && e.contains("textures[0].source.files"), "{e}");
+        assert!(
+            e.starts_with("img.ron:5:") && e.contains("textures[0].source.files"),
+            "{e}"
+        );
         assert!(e.contains(want), "{want}: {e}");
     }
 }

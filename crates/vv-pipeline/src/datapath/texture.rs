@@ -11,7 +11,7 @@ use super::{counted, quant, Units};
 use glam::DVec3;
 use vv_fixed::{arith, EventSink};
 use vv_scene::def::Filter;
-use vv_scene::{Material, OpacityFrom, Scene, Texture};
+use vv_scene::{Material, Scene, Texture};
 
 /// Texture coordinates (u, v, w) ∈ [0, 1) of a world point, in the texcoord format (wrapped).
 pub fn coords<S: EventSink>(tex: &Texture, x: DVec3, u: &Units, sink: &mut S) -> [i128; 3] {
@@ -171,29 +171,18 @@ pub fn medium<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (f64, DVec3) {
-    match *material {
+    let texel = match *material {
         Material::Translucent {
-            color,
-            density,
-            texture,
-            opacity,
-        } => match texture {
-            None => (density, color),
-            Some(t) => {
-                let tex = &scene.textures[t];
-                let uvw = coords(tex, x, u, sink);
-                let l = lod(tex, extent, bias, u, sink);
-                let v = sample(tex, uvw, l, u, sink).map(|r| u.texel.fmt.to_f64(r));
-                let mean = (v[0] + v[1] + v[2]) / 3.0;
-                let opac = match opacity {
-                    OpacityFrom::Proportional => mean,
-                    OpacityFrom::Inverse => 1.0 - mean,
-                };
-                (density * opac, color * DVec3::from(v))
-            }
-        },
-        Material::Opaque { .. } => (0.0, DVec3::ZERO),
-    }
+            texture: Some(t), ..
+        } => {
+            let tex = &scene.textures[t];
+            let uvw = coords(tex, x, u, sink);
+            let l = lod(tex, extent, bias, u, sink);
+            Some(sample(tex, uvw, l, u, sink).map(|r| u.texel.fmt.to_f64(r)))
+        }
+        _ => None,
+    };
+    material.medium_of_texel(texel)
 }
 
 #[cfg(test)]
