@@ -27,6 +27,8 @@ struct Out {
     cycles: u64,
     work: vv_cycle::Work,
     ticks: u64,
+    /// Per unit: busy, stalled, starved, idle.
+    units: Vec<[u64; 4]>,
 }
 
 fn cycle(s: &Scene, a: &ArchConfig) -> Out {
@@ -38,6 +40,15 @@ fn cycle(s: &Scene, a: &ArchConfig) -> Out {
         cycles: r.cycles,
         work: r.work,
         ticks: r.stats.unit_ticks,
+        units: r
+            .stats
+            .units
+            .iter()
+            .map(|u| {
+                let c = u.cycles;
+                [c.busy, c.stalled_output, c.starved_input, c.idle]
+            })
+            .collect(),
     }
 }
 
@@ -102,6 +113,7 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
         off.cycles, on_fig.cycles,
         "smart ticking must not change timing"
     );
+    assert_eq!(off.units, on_fig.units, "nor any unit's statistics");
     assert!(
         off.ticks > 2 * on_fig.ticks,
         "{} vs {}",
@@ -322,4 +334,25 @@ fn bad_arch_files_exit_2_and_deadlocks_exit_3() {
         "{err}"
     );
     assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn setup_and_resolve_take_their_cycles() {
+    let s = scene("sphere", 32);
+    let base = baseline();
+    let r = cycle(&s, &base);
+    let mut a = base.clone();
+    a.cycle.units.resolve_pixels_per_cycle = 1;
+    let slow = cycle(&s, &a);
+    // 1024 pixels at 1 per cycle instead of 4 per cycle: 768 more cycles at the frame's end.
+    assert_eq!(slow.cycles, r.cycles + 1024 - 256);
+    let mut a = base.clone();
+    a.cycle.units.setup_cycles_per_object = 116;
+    let slow = cycle(&s, &a);
+    assert_eq!(
+        slow.cycles,
+        r.cycles + 100,
+        "one object, 100 more setup cycles"
+    );
+    assert_eq!(slow.image, r.image);
 }

@@ -35,10 +35,14 @@ use vv_sim::{
 /// Work counted by the cycle model, summed over pipelines.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Work {
-    /// Node visits, tests and segment counts as in the functional model (the evaluator's and
-    /// the subdivision stage's counts together).
+    /// Node visits, tests and segment counts with the functional model's meanings, counted
+    /// where the hardware does the work (setup, evaluators, subdivision stages,
+    /// accumulators). They exceed the functional model's where the hardware does more: nodes
+    /// tested ahead and then culled, nodes above tile size walked by several pipelines.
     #[serde(flatten)]
     pub nodes: Counters,
+    /// Nodes the subdivision stages culled because their test left no object.
+    pub culled_empty: u64,
     /// Segments and hits that reached the accumulator for a pixel already done.
     pub dropped_in_flight: u64,
     /// Nodes the evaluator tested ahead that the done-mask then culled.
@@ -345,6 +349,7 @@ fn collect(
             Some(Hw::Subdivision(u)) => {
                 add(&mut work.nodes, &u.counters);
                 work.tested_then_culled += u.tested_then_culled;
+                work.culled_empty += u.culled_empty;
                 for (c, v) in cost.iter_mut().zip(&u.cost) {
                     *c += v;
                 }

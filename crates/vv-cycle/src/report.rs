@@ -142,7 +142,7 @@ impl CycleReport {
                     (
                         "root_tests_saved",
                         if cfg.skips.setup_culling {
-                            cfg.pipelines as u64 - 1
+                            (cfg.pipelines as u64).saturating_sub(1)
                         } else {
                             0
                         },
@@ -154,10 +154,7 @@ impl CycleReport {
             "bound_test_culling",
             skip(
                 cfg.skips.bound_test_culling,
-                &[
-                    ("nodes_culled", w.nodes.culled_by_test),
-                    ("objects_dropped", w.nodes.objects_dropped),
-                ],
+                &[("nodes_culled", w.culled_empty)],
             ),
         );
         skips.insert(
@@ -171,11 +168,7 @@ impl CycleReport {
             "early_termination",
             skip(
                 early_termination,
-                &[
-                    ("pixels_terminated", w.nodes.early_terminated_pixels),
-                    ("nodes_culled_by_done", w.nodes.culled_by_done),
-                    ("dropped_in_flight", w.dropped_in_flight),
-                ],
+                &[("pixels_terminated", w.nodes.early_terminated_pixels)],
             ),
         );
         skips.insert(

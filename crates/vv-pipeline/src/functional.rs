@@ -277,23 +277,21 @@ impl<'a> Setup<'a> {
         n.tests += 1;
         n.quadric_bounds += e.q.len() as u64;
         let mode = self.arch.algorithm.w_mode;
-        let factors: Vec<(f64, f64)> = o
-            .amplitudes
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| {
-                let (wl, wh) = match mode {
-                    WMode::Exact => w4,
-                    WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
-                };
-                if a >= 0.0 {
-                    (a * wl, a * wh)
-                } else {
-                    (a * wh, a * wl)
-                }
-            })
-            .collect();
-        let (lo, hi) = ev::free_form_range(&e.q, &factors, &self.u, sink);
+        // On the stack: this runs once per node×object test.
+        let mut factors = [(0.0, 0.0); vv_scene::MAX_PERTURBATIONS];
+        for (i, &a) in o.amplitudes.iter().enumerate() {
+            let (wl, wh) = match mode {
+                WMode::Exact => w4,
+                WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
+            };
+            factors[i] = if a >= 0.0 {
+                (a * wl, a * wh)
+            } else {
+                (a * wh, a * wl)
+            };
+        }
+        let k = o.amplitudes.len();
+        let (lo, hi) = ev::free_form_range(&e.q, &factors[..k], &self.u, sink);
         ev::classify(lo, hi)
     }
 
@@ -301,18 +299,14 @@ impl<'a> Setup<'a> {
         let o = &self.objects[e.id];
         let (c, _) = self.geometry(node);
         let w4c = w4_at(self.g, c);
-        let factors: Vec<f64> = o
-            .amplitudes
-            .iter()
-            .enumerate()
-            .map(|(i, &a)| {
-                a * match self.arch.algorithm.w_mode {
-                    WMode::Exact => w4c,
-                    WMode::Centre => o.w4_centre[i],
-                }
-            })
-            .collect();
-        ev::free_form_centre(&e.q, &factors, &self.u, sink)
+        let mut factors = [0.0; vv_scene::MAX_PERTURBATIONS];
+        for (i, &a) in o.amplitudes.iter().enumerate() {
+            factors[i] = a * match self.arch.algorithm.w_mode {
+                WMode::Exact => w4c,
+                WMode::Centre => o.w4_centre[i],
+            };
+        }
+        ev::free_form_centre(&e.q, &factors[..o.amplitudes.len()], &self.u, sink)
     }
 
     /// The evaluator's step: the interval test of every object not known inside; outside
@@ -325,24 +319,26 @@ impl<'a> Setup<'a> {
             (1.0, 1.0)
         };
         let mut crossing = false;
-        let mut kept = Vec::with_capacity(node.objs.len());
-        for mut e in std::mem::take(&mut node.objs) {
-            if !e.inside {
-                match self.classify(&e, w4, sink, n) {
-                    Class::Outside => {
-                        n.objects_dropped += 1;
-                        continue;
-                    }
-                    Class::Inside => {
-                        e.inside = true;
-                        e.q.clear();
-                    }
-                    Class::Crossing => crossing = true,
+        node.objs.retain_mut(|e| {
+            if e.inside {
+                return true;
+            }
+            match self.classify(e, w4, sink, n) {
+                Class::Outside => {
+                    n.objects_dropped += 1;
+                    false
+                }
+                Class::Inside => {
+                    e.inside = true;
+                    e.q.clear();
+                    true
+                }
+                Class::Crossing => {
+                    crossing = true;
+                    true
                 }
             }
-            kept.push(e);
-        }
-        node.objs = kept;
+        });
         if node.objs.is_empty() {
             if had_objects {
                 n.culled_by_test += 1;

@@ -21,7 +21,8 @@ pub struct Accumulator<'s, 'a> {
     outgoing: VecDeque<(u32, u32)>,
     resolve_per_cycle: u64,
     own_pixels: u64,
-    resolve_end: Option<u64>,
+    /// Pixels left to resolve once the frame's last leaf is in (None before that).
+    resolve_left: Option<u64>,
     pub counters: Counters,
     /// Segments and hits that arrived for pixels already done.
     pub dropped_in_flight: u64,
@@ -44,22 +45,24 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             outgoing: VecDeque::new(),
             resolve_per_cycle: resolve_per_cycle as u64,
             own_pixels,
-            resolve_end: None,
+            resolve_left: None,
             counters: Counters::default(),
             dropped_in_flight: 0,
         }
     }
 
-    fn finish(&mut self, leaf: &Leaf) {
-        let i = leaf.pixel();
-        self.done[i] = true;
-        self.outgoing.push_back(leaf.xy());
+    /// Marks a pixel done; only ε termination is news to the subdivision stage (it marks a
+    /// pixel itself when it sends a hit).
+    fn finish(&mut self, leaf: &Leaf, tell: bool) {
+        self.done[leaf.pixel()] = true;
+        if tell {
+            self.outgoing.push_back(leaf.xy());
+        }
     }
 }
 
 impl Unit<Msg> for Accumulator<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
-        let now = ctx.now();
         let mut progress = false;
         let mut stalled = false;
         while let Some(&(x, y)) = self.outgoing.front() {
@@ -70,10 +73,11 @@ impl Unit<Msg> for Accumulator<'_, '_> {
             self.outgoing.pop_front();
             progress = true;
         }
-        if let Some(end) = self.resolve_end {
-            if now < end {
-                ctx.wake_at(end);
-                return super::outcome(progress, stalled, true);
+        if let Some(left) = self.resolve_left {
+            // Frame-buffer resolve: C + background·T written out, so many pixels a cycle.
+            if left > 0 {
+                self.resolve_left = Some(left.saturating_sub(self.resolve_per_cycle));
+                progress = true;
             }
             return super::outcome(progress, stalled, false);
         }
@@ -96,7 +100,7 @@ impl Unit<Msg> for Accumulator<'_, '_> {
                                             &mut NoCount,
                                         ) {
                                             self.counters.early_terminated_pixels += 1;
-                                            self.finish(&w.leaf);
+                                            self.finish(&w.leaf, true);
                                         }
                                     }
                                 }
@@ -107,15 +111,12 @@ impl Unit<Msg> for Accumulator<'_, '_> {
                                         w.colour,
                                         &mut NoCount,
                                     );
-                                    self.finish(&w.leaf);
+                                    self.finish(&w.leaf, false);
                                 }
                             }
                         }
                     }
-                    Msg::EndOfFrame => {
-                        self.resolve_end =
-                            Some(now + self.own_pixels.div_ceil(self.resolve_per_cycle).max(1));
-                    }
+                    Msg::EndOfFrame => self.resolve_left = Some(self.own_pixels),
                     _ => {}
                 }
             }
@@ -124,17 +125,16 @@ impl Unit<Msg> for Accumulator<'_, '_> {
     }
 
     fn has_work(&self) -> bool {
-        !self.outgoing.is_empty() || self.resolve_end.is_none()
+        !self.outgoing.is_empty() || self.resolve_left != Some(0)
     }
 
     fn describe(&self) -> String {
         format!(
             "{} done message(s) waiting{}",
             self.outgoing.len(),
-            if self.resolve_end.is_some() {
-                ", resolving"
-            } else {
-                ""
+            match self.resolve_left {
+                Some(n) => format!(", {n} pixel(s) left to resolve"),
+                None => String::new(),
             }
         )
     }

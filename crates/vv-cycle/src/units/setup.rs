@@ -12,9 +12,9 @@ pub struct SetupUnit<'s, 'a> {
     setup: &'s Setup<'a>,
     outputs: Vec<FifoId>,
     culling: bool,
-    cost: u64,
-    /// Cycle the setup work ends (set on the first tick).
-    ready_at: Option<u64>,
+    /// Setup cycles still to spend (transform and root test), counted down as busy cycles.
+    left: u64,
+    started: bool,
     /// The root per pipeline still to send.
     pending: Vec<Option<(Box<Node>, Option<Tested>)>>,
     pub counters: Counters,
@@ -31,11 +31,11 @@ impl<'s, 'a> SetupUnit<'s, 'a> {
     ) -> Self {
         let n = outputs.len();
         SetupUnit {
-            cost: (setup.scene.objects.len() as u64 * cycles_per_object as u64).max(1),
+            left: (setup.scene.objects.len() as u64 * cycles_per_object as u64).max(1),
+            started: false,
             setup,
             outputs,
             culling,
-            ready_at: None,
             pending: (0..n).map(|_| None).collect(),
             counters: Counters::default(),
             culled_objects: 0,
@@ -45,7 +45,7 @@ impl<'s, 'a> SetupUnit<'s, 'a> {
 
 impl Unit<Msg> for SetupUnit<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
-        let Some(ready) = self.ready_at else {
+        if !self.started {
             // Screen-space transform and (with culling) one root test for the whole frame.
             let mut root = self.setup.root(&mut NoCount);
             let tested = if self.culling {
@@ -59,12 +59,11 @@ impl Unit<Msg> for SetupUnit<'_, '_> {
             for p in self.pending.iter_mut() {
                 *p = Some((Box::new(root.clone()), tested));
             }
-            self.ready_at = Some(ctx.now() + self.cost);
+            self.started = true;
+        }
+        if self.left > 0 {
+            self.left -= 1;
             return Tick::Busy;
-        };
-        if ctx.now() < ready {
-            ctx.wake_at(ready);
-            return Tick::Idle;
         }
         let mut progress = false;
         let mut stalled = false;
@@ -85,7 +84,7 @@ impl Unit<Msg> for SetupUnit<'_, '_> {
     }
 
     fn has_work(&self) -> bool {
-        self.ready_at.is_none() || self.pending.iter().any(Option::is_some)
+        !self.started || self.left > 0 || self.pending.iter().any(Option::is_some)
     }
 
     fn describe(&self) -> String {

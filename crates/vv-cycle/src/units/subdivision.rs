@@ -19,7 +19,8 @@ enum State {
     Untested,
     /// At the evaluator under this slot number.
     InFlight(u64),
-    Tested(Tested),
+    /// Tested; true when by the evaluator (false: by setup).
+    Tested(Tested, bool),
 }
 
 struct Slot {
@@ -61,7 +62,7 @@ pub struct Subdivision<'s, 'a> {
     /// message for it then changes nothing).
     marked: Vec<bool>,
     /// Leaf work waiting for room towards the texture unit.
-    pending: VecDeque<Work>,
+    pending: VecDeque<Box<Work>>,
     got_root: bool,
     eof_sent: bool,
     pub counters: Counters,
@@ -70,6 +71,8 @@ pub struct Subdivision<'s, 'a> {
     /// Nodes tested ahead that the done-mask then culled (evaluator work wasted by the
     /// feedback delay).
     pub tested_then_culled: u64,
+    /// Nodes culled because their test left no object (bound-test culling).
+    pub culled_empty: u64,
     scratch_children: Vec<Node>,
     scratch_leaves: Vec<Leaf>,
 }
@@ -87,7 +90,7 @@ pub struct Params {
 
 impl<'s, 'a> Subdivision<'s, 'a> {
     pub fn new(setup: &'s Setup<'a>, links: Links, p: Params) -> Self {
-        Subdivision {
+        let mut sub = Subdivision {
             setup,
             links,
             index: p.index,
@@ -109,9 +112,20 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             counters: Counters::default(),
             cost: vec![0; setup.pixels()],
             tested_then_culled: 0,
+            culled_empty: 0,
             scratch_children: Vec::new(),
             scratch_leaves: Vec::new(),
+        };
+        // Other pipelines' pixels count as done here, so a node whose own pixels are done is
+        // culled even when it straddles tiles.
+        for y in 0..setup.height {
+            for x in 0..setup.width {
+                if !sub.owns(x, y, 1) {
+                    sub.mark(x, y);
+                }
+            }
         }
+        sub
     }
 
     /// Whether the square (x0, y0, size) holds a tile of this pipeline.
@@ -152,89 +166,77 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             return Expand::NotReady;
         };
         let culled = self.tree.all_done(top.x0, top.y0, top.size);
-        let result = match top.state {
+        let (result, from_evaluator) = match top.state {
             State::InFlight(_) => return Expand::NotReady,
             State::Untested if !culled && top.node.as_ref().is_some_and(|n| n.needs_test()) => {
                 return Expand::NotReady
             }
-            State::Untested => None,
-            State::Tested(t) => Some(t),
+            State::Untested => (None, false),
+            State::Tested(t, e) => (Some(t), e),
         };
+        // An empty node is culled by its test (counted by whoever tested it).
+        if result == Some(Tested::Empty) && self.bound_test_culling {
+            self.stack.pop();
+            self.counters.nodes_visited += 1;
+            self.culled_empty += 1;
+            return Expand::Done;
+        }
         if culled {
-            let slot = self.stack.pop().expect("top exists");
+            self.stack.pop();
             self.counters.nodes_visited += 1;
             self.counters.culled_by_done += 1;
-            if result.is_some() && slot.node.as_ref().is_some_and(|n| n.needs_test()) {
+            if from_evaluator {
                 self.tested_then_culled += 1;
             }
             return Expand::Done;
         }
-        // A node with nothing left to test needs no evaluator pass (as in the functional
-        // model, where such a node's test does no bound).
-        let tested = match result {
-            Some(t) => t,
-            None => {
-                let node = self
-                    .stack
-                    .last_mut()
-                    .and_then(|s| s.node.as_mut())
-                    .expect("node present");
-                self.setup.test(node, &mut NoCount, &mut self.counters)
-            }
-        };
-        let node_ref = self
-            .stack
-            .last()
-            .and_then(|s| s.node.as_ref())
-            .expect("node present");
-        let crossing = match tested {
-            Tested::Empty if self.bound_test_culling => {
-                self.stack.pop();
-                self.counters.nodes_visited += 1;
-                return Expand::Done;
-            }
-            Tested::Empty => {
-                // Without bound-test culling an empty node is split in x and y down to pixels,
-                // where it produces nothing.
-                if node_ref.size == 1 {
-                    self.stack.pop();
-                    self.counters.nodes_visited += 1;
-                    return Expand::Done;
-                }
-                false
-            }
-            Tested::Kept { crossing } => crossing,
-        };
-        // Children must fit before the node leaves the stack.
-        let max_children = if node_ref.size == 1 { 2 } else { 8 };
+        // Children must fit before the node leaves the stack. Only expansions free entries,
+        // so a stack this full never drains: the watchdog reports it (see describe()).
+        let max_children = if top.size == 1 { 2 } else { 8 };
         if self.stack.len() - 1 + max_children > self.stack_capacity {
-            // Only expansions free entries, so a stack this full never drains: the watchdog
-            // reports it (see describe()).
             return Expand::StackFull;
         }
         let slot = self.stack.pop().expect("top exists");
-        let node = *slot.node.expect("node present");
+        let mut node = *slot.node.expect("node present");
+        // A node with nothing left to test needs no evaluator pass (as in the functional
+        // model, where its test computes no bound).
+        let tested = match result {
+            Some(t) => t,
+            None => self.setup.test(&mut node, &mut NoCount, &mut self.counters),
+        };
         self.counters.nodes_visited += 1;
+        let crossing = match tested {
+            Tested::Empty if self.bound_test_culling => {
+                self.culled_empty += 1;
+                return Expand::Done;
+            }
+            // Without bound-test culling an empty node is split in x and y down to pixels,
+            // where it produces nothing.
+            Tested::Empty if node.size == 1 => return Expand::Done,
+            Tested::Empty => false,
+            Tested::Kept { crossing } => crossing,
+        };
         if node.size == 1 {
             let i = (node.y0 * self.setup.width + node.x0) as usize;
             self.cost[i] += 1;
         }
         let mut children = std::mem::take(&mut self.scratch_children);
         let mut leaves = std::mem::take(&mut self.scratch_leaves);
+        let (index, count, tile, w, h) = (
+            self.index,
+            self.count,
+            self.tile,
+            self.setup.width,
+            self.setup.height,
+        );
+        let keep = |x, y, s| owns(index, count, tile, x, y, s, w, h);
         if matches!(tested, Tested::Empty) {
-            split_empty(&node, self.setup, &mut children);
+            split_empty(&node, self.setup, keep, &mut children);
         } else {
-            let (index, count, tile, w, h) = (
-                self.index,
-                self.count,
-                self.tile,
-                self.setup.width,
-                self.setup.height,
-            );
             self.setup.expand(
                 node,
                 crossing,
-                |x, y, s| owns(index, count, tile, x, y, s, w, h),
+                keep,
                 &mut NoCount,
                 &mut self.counters,
                 &mut children,
@@ -247,11 +249,11 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             if let Leaf::Hit { x, y, .. } = leaf {
                 self.mark(x, y);
             }
-            self.pending.push_back(Work {
+            self.pending.push_back(Box::new(Work {
                 leaf,
                 medium: None,
                 colour: [0; 3],
-            });
+            }));
         }
         // Front child on top.
         while let Some(c) = children.pop() {
@@ -271,11 +273,16 @@ enum Expand {
 }
 
 /// Children of an empty node when bound-test culling is off: four xy quarters inside the image.
-fn split_empty(node: &Node, setup: &Setup, out: &mut Vec<Node>) {
+fn split_empty(
+    node: &Node,
+    setup: &Setup,
+    keep: impl Fn(u32, u32, u32) -> bool,
+    out: &mut Vec<Node>,
+) {
     let h = node.size / 2;
     for (dx, dy) in [(0, 0), (h, 0), (0, h), (h, h)] {
         let (x0, y0) = (node.x0 + dx, node.y0 + dy);
-        if x0 < setup.width && y0 < setup.height {
+        if x0 < setup.width && y0 < setup.height && keep(x0, y0, h) {
             out.push(Node {
                 x0,
                 y0,
@@ -333,7 +340,7 @@ impl Unit<Msg> for Subdivision<'_, '_> {
                 progress = true;
                 if self.owns(node.x0, node.y0, node.size) {
                     let state = match tested {
-                        Some(t) => State::Tested(t),
+                        Some(t) => State::Tested(t, false),
                         None => State::Untested,
                     };
                     self.push_slot(*node, state);
@@ -351,17 +358,17 @@ impl Unit<Msg> for Subdivision<'_, '_> {
                     .find(|s| s.state == State::InFlight(slot))
                 {
                     s.node = Some(node);
-                    s.state = State::Tested(result);
+                    s.state = State::Tested(result, true);
                 }
             }
         }
         // Leaf work out first: expansion waits while any is pending (in order).
         while let Some(w) = self.pending.pop_front() {
-            match ctx.push(self.links.to_texture, Msg::Work(Box::new(w))) {
+            match ctx.push(self.links.to_texture, Msg::Work(w)) {
                 Ok(()) => progress = true,
                 Err(r) => {
                     if let Msg::Work(w) = r.item {
-                        self.pending.push_front(*w);
+                        self.pending.push_front(w);
                     }
                     stalled = true;
                     break;

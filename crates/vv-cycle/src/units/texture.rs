@@ -32,7 +32,7 @@ pub struct TextureStats {
 
 struct Slot {
     seq: u64,
-    work: Option<Work>,
+    work: Option<Box<Work>>,
     eof: bool,
     pending_lines: u32,
     ready_at: u64,
@@ -215,13 +215,13 @@ impl Unit<Msg> for TextureUnit<'_, '_> {
             let msg = if slot.eof {
                 Msg::EndOfFrame
             } else {
-                Msg::Work(Box::new(slot.work.take().expect("work present")))
+                Msg::Work(slot.work.take().expect("work present"))
             };
             match ctx.push(self.output, msg) {
                 Ok(()) => progress = true,
                 Err(r) => {
                     match r.item {
-                        Msg::Work(w) => slot.work = Some(*w),
+                        Msg::Work(w) => slot.work = Some(w),
                         _ => slot.eof = true,
                     }
                     self.queue.push_front(slot);
@@ -268,7 +268,7 @@ impl Unit<Msg> for TextureUnit<'_, '_> {
                         } else {
                             slot.ready_at = now + self.latency;
                         }
-                        slot.work = Some(*w);
+                        slot.work = Some(w);
                     }
                     _ => slot.eof = true,
                 }
