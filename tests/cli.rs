@@ -1,18 +1,7 @@
 //! End-to-end tests of the `vvsim` program: what a user types, what they get back.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn vvsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vvsim"))
-        .args(args)
-        .output()
-        .expect("vvsim runs")
-}
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod support;
+use support::*;
 
 fn data(name: &str) -> String {
     root().join("tests/data").join(name).display().to_string()
@@ -24,17 +13,6 @@ fn scene(name: &str) -> String {
         .join(name)
         .display()
         .to_string()
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vvsim-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// A bad file: exit code 2, one line naming the file, line, column and field; no panic.

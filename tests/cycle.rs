@@ -1,22 +1,14 @@
 //! The cycle model end to end: bit exactness, determinism, the paper's texture claim, what
 //! each skip changes, bad architecture files and the watchdog.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod support;
+use support::*;
+
+use std::path::Path;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::functional::Setup;
 use vv_pipeline::ArchConfig;
 use vv_scene::{Frame, Scene};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn scene(name: &str, size: u32) -> Scene {
-    let path = root().join(format!("configs/scenes/{name}.ron"));
-    let src = std::fs::read_to_string(&path).unwrap();
-    Scene::parse(&src, name, path.parent().unwrap(), Some((size, size))).unwrap()
-}
 
 fn baseline() -> ArchConfig {
     ArchConfig::load(&root().join("configs/arch/baseline.ron")).unwrap()
@@ -50,15 +42,6 @@ fn cycle(s: &Scene, a: &ArchConfig) -> Out {
             })
             .collect(),
     }
-}
-
-fn max_level_diff(a: &Frame, b: &Frame) -> u8 {
-    a.to_rgb8()
-        .iter()
-        .zip(b.to_rgb8())
-        .map(|(x, y)| x.abs_diff(y))
-        .max()
-        .unwrap_or(0)
 }
 
 #[test]
@@ -169,20 +152,6 @@ fn more_hardware_is_faster() {
     a.cycle.units.evaluator_lanes = 1;
     let one = cycle(&s, &a);
     assert!(one.cycles > base.cycles);
-}
-
-fn vvsim(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_vvsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vvsim-cycle-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn strip_host(mut v: serde_json::Value) -> serde_json::Value {

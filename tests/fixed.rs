@@ -1,40 +1,11 @@
 //! The bit-true functional model end to end: fixed point against the float golden model on
 //! the shipped scenes, word-length trends, and the CLI's handling of arch files.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod support;
+use support::*;
+
 use vv_pipeline::ArchConfig;
 use vv_scene::{Frame, Scene};
-
-const SCENES: [&str; 7] = [
-    "sphere",
-    "quadrics",
-    "freeform",
-    "cloud",
-    "figure4",
-    "figure4-untextured",
-    "fog",
-];
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn scene(name: &str, size: u32) -> Scene {
-    let path = root().join(format!("configs/scenes/{name}.ron"));
-    let src = std::fs::read_to_string(&path).unwrap();
-    Scene::parse(&src, name, path.parent().unwrap(), Some((size, size))).unwrap()
-}
-
-fn psnr(a: &Frame, b: &Frame) -> f64 {
-    vv_report::compare(
-        &a.to_rgb8(),
-        &b.to_rgb8(),
-        a.width as usize,
-        a.height as usize,
-    )
-    .psnr_db
-}
 
 /// Mean squared error in linear units (finer than 8-bit PSNR, for trends).
 fn mse(a: &Frame, b: &Frame) -> f64 {
@@ -141,24 +112,6 @@ fn fixed_model_is_deterministic_and_counts_datapaths() {
             assert_eq!(r.counters.overflows, 0, "{name}: {r:?}");
         }
     }
-}
-
-fn vvsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vvsim"))
-        .args(args)
-        .output()
-        .expect("vvsim runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vvsim-fixed-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 /// Writes a variant of baseline.ron with one edit and checks `vvsim check` locates it.

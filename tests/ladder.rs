@@ -1,37 +1,12 @@
 //! The error ladder, end to end on the shipped scenes: the golden model against the ground
 //! truth, and each skip of the golden model against the same model without it.
 
-use std::path::Path;
+mod support;
+use support::*;
+
 use vv_ref::GoldenConfig;
-use vv_scene::{Frame, Scene};
+use vv_scene::Frame;
 use vv_truth::TruthConfig;
-
-const SCENES: [&str; 7] = [
-    "sphere",
-    "quadrics",
-    "freeform",
-    "cloud",
-    "figure4",
-    "figure4-untextured",
-    "fog",
-];
-
-fn scene(name: &str, size: u32) -> Scene {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/scenes/{name}.ron"));
-    let src = std::fs::read_to_string(&path).unwrap();
-    Scene::parse(&src, name, path.parent().unwrap(), Some((size, size))).unwrap()
-}
-
-fn psnr(a: &Frame, b: &Frame) -> f64 {
-    vv_report::compare(
-        &a.to_rgb8(),
-        &b.to_rgb8(),
-        a.width as usize,
-        a.height as usize,
-    )
-    .psnr_db
-}
 
 fn max_linear_diff(a: &Frame, b: &Frame) -> f64 {
     a.rgb
