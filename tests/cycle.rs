@@ -325,3 +325,42 @@ fn setup_and_resolve_take_their_cycles() {
     );
     assert_eq!(slow.image, r.image);
 }
+
+#[test]
+fn statistics_move_when_they_should() {
+    let base = baseline();
+    let fig = scene("figure4", 48);
+    let on = cycle(&fig, &base);
+    assert_eq!(on.work.memory_lines, on.work.texture.cache_misses);
+    // A tiny texel cache misses more, and waiting on memory costs cycles.
+    let mut a = base.clone();
+    a.cycle.units.texel_cache.lines = 4;
+    a.cycle.units.texel_cache.ways = 1;
+    a.cycle.memory.latency = 400;
+    let small = cycle(&fig, &a);
+    assert!(small.work.texture.cache_misses > 2 * on.work.texture.cache_misses);
+    assert!(
+        small.cycles > on.cycles,
+        "{} vs {}",
+        small.cycles,
+        on.cycles
+    );
+    assert_eq!(small.image, on.image);
+    // A slow done-mask feedback lets more work for finished pixels through: dropped in
+    // flight at the accumulator, never in the image.
+    let fog = scene("fog", 48);
+    let quick = cycle(&fog, &base);
+    let mut a = base.clone();
+    a.cycle.links.done_feedback.latency = 500;
+    a.cycle.links.done_feedback.capacity = 2048;
+    let slow = cycle(&fog, &a);
+    assert!(slow.work.dropped_in_flight > quick.work.dropped_in_flight);
+    // ... and more nodes tested before the news arrives.
+    assert!(
+        slow.work.nodes.tests > quick.work.nodes.tests,
+        "{} vs {}",
+        slow.work.nodes.tests,
+        quick.work.nodes.tests
+    );
+    assert_eq!(slow.image, quick.image);
+}
