@@ -45,6 +45,9 @@ pub struct Work {
     pub culled_empty: u64,
     /// Segments and hits that reached the accumulator for a pixel already done.
     pub dropped_in_flight: u64,
+    /// Leaves that reached the accumulator in front of one already there for their pixel
+    /// (per-pixel depth order broken; 0 in every correct configuration).
+    pub order_violations: u64,
     /// Nodes the evaluator tested ahead that the done-mask then culled.
     pub tested_then_culled: u64,
     /// Objects dropped by the setup unit's root test.
@@ -372,6 +375,7 @@ fn collect(
         if let Some(Hw::Accumulator(a)) = e.unit(id) {
             add(&mut work.nodes, &a.counters);
             work.dropped_in_flight += a.dropped_in_flight;
+            work.order_violations += a.order_violations;
             for y in 0..setup.height {
                 for x in 0..setup.width {
                     if subdivision::owns(i as u32, p, tile, x, y, 1, setup.width, setup.height) {

@@ -26,6 +26,11 @@ pub struct Accumulator<'s, 'a> {
     pub counters: Counters,
     /// Segments and hits that arrived for pixels already done.
     pub dropped_in_flight: u64,
+    /// Per pixel, the depth (half steps) where its last accepted leaf ended.
+    depth_reached: Vec<u64>,
+    /// Leaves that arrived in front of a leaf already accumulated for their pixel: per-pixel
+    /// depth order broken (must stay 0).
+    pub order_violations: u64,
 }
 
 impl<'s, 'a> Accumulator<'s, 'a> {
@@ -48,6 +53,8 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             resolve_left: None,
             counters: Counters::default(),
             dropped_in_flight: 0,
+            depth_reached: vec![0; setup.pixels()],
+            order_violations: 0,
         }
     }
 
@@ -88,6 +95,14 @@ impl Unit<Msg> for Accumulator<'_, '_> {
                 match m {
                     Msg::Work(w) => {
                         let i = w.leaf.pixel();
+                        let (start, end) = match w.leaf {
+                            Leaf::Segment { z2a, z2b, .. } => (z2a, z2b),
+                            Leaf::Hit { z2, .. } => (z2, z2),
+                        };
+                        if start < self.depth_reached[i] {
+                            self.order_violations += 1;
+                        }
+                        self.depth_reached[i] = self.depth_reached[i].max(end);
                         if self.done[i] {
                             self.dropped_in_flight += 1;
                         } else {
