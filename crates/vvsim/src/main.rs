@@ -138,8 +138,8 @@ struct Fail {
     code: u8,
 }
 
-#[allow(non_snake_case)]
-fn Fail(msg: String) -> Fail {
+/// A bad-input failure (exit code 2).
+fn fail(msg: String) -> Fail {
     Fail { msg, code: 2 }
 }
 
@@ -215,7 +215,7 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
             for (name, v) in [("--width", w), ("--height", h)] {
                 if let Some(v) = v {
                     if v == 0 || v > vv_scene::MAX_RESOLUTION {
-                        return Err(Fail(format!(
+                        return Err(fail(format!(
                             "{name} {v}: must be in 1..={}",
                             vv_scene::MAX_RESOLUTION
                         )));
@@ -227,7 +227,7 @@ fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
     };
     let (src, name, base) = match &args.scene {
         Some(p) => (
-            std::fs::read_to_string(p).map_err(|e| Fail(format!("{}: {e}", p.display())))?,
+            std::fs::read_to_string(p).map_err(|e| fail(format!("{}: {e}", p.display())))?,
             p.display().to_string(),
             p.parent().map(Path::to_path_buf).unwrap_or_default(),
         ),
@@ -273,15 +273,15 @@ fn golden_config(base: GoldenConfig, a: &GoldenArgs) -> Result<GoldenConfig, Fai
     let epsilon = a.epsilon.unwrap_or(base.epsilon);
     let lod_bias = a.lod_bias.unwrap_or(base.lod_bias);
     if depth_bits == 0 || depth_bits > 24 {
-        return Err(Fail(format!(
+        return Err(fail(format!(
             "--depth-bits {depth_bits}: must be in 1..=24"
         )));
     }
     if !(epsilon.is_finite() && (0.0..1.0).contains(&epsilon)) {
-        return Err(Fail(format!("--epsilon {epsilon}: must be in [0, 1)")));
+        return Err(fail(format!("--epsilon {epsilon}: must be in [0, 1)")));
     }
     if !lod_bias.is_finite() {
-        return Err(Fail("--lod-bias must be finite".into()));
+        return Err(fail("--lod-bias must be finite".into()));
     }
     Ok(GoldenConfig {
         depth_bits,
@@ -305,7 +305,7 @@ fn fixed_arch(arch: &ArchConfig, cfg: GoldenConfig) -> Result<ArchConfig, Fail> 
         ..arch.clone()
     };
     a.validate().map_err(|e| {
-        Fail(format!(
+        fail(format!(
             "{}: {} (after command-line overrides)",
             vv_scene::locate::path_string(&e.path),
             e.msg
@@ -319,7 +319,7 @@ fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
     let canon = |p: &Path| std::fs::canonicalize(p).ok();
     if let Some(o) = canon(out) {
         if inputs.iter().any(|i| canon(i).as_ref() == Some(&o)) {
-            return Err(Fail(format!(
+            return Err(fail(format!(
                 "{}: refusing to overwrite an input file",
                 out.display()
             )));
@@ -331,8 +331,8 @@ fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
 /// Writes text atomically: a temporary sibling, then a rename.
 fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
     let tmp = vv_scene::frame::tmp_path(path);
-    std::fs::write(&tmp, text).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+    std::fs::write(&tmp, text).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
@@ -354,7 +354,7 @@ fn render(
     g: &GoldenArgs,
 ) -> Result<(), Fail> {
     if out.extension().and_then(|e| e.to_str()) != Some("png") {
-        return Err(Fail(format!("--out {}: must end in .png", out.display())));
+        return Err(fail(format!("--out {}: must end in .png", out.display())));
     }
     let inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
     guard_output(out, &inputs)?;
@@ -428,7 +428,7 @@ fn render(
 
 fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
     Ok(image::open(p)
-        .map_err(|e| Fail(format!("{}: {e}", p.display())))?
+        .map_err(|e| fail(format!("{}: {e}", p.display())))?
         .to_rgb8())
 }
 
@@ -446,18 +446,18 @@ fn heatmap_rgb(a: &[u8], b: &[u8]) -> Vec<u8> {
 
 fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> Result<(), Fail> {
     let img = image::RgbImage::from_raw(w, h, heatmap_rgb(a, b))
-        .ok_or_else(|| Fail("heatmap size mismatch".into()))?;
+        .ok_or_else(|| fail("heatmap size mismatch".into()))?;
     let tmp = vv_scene::frame::tmp_path(path);
     img.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| Fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
 fn compare(a: &Path, b: &Path, json: bool, heatmap: Option<&Path>) -> Result<(), Fail> {
     let (ia, ib) = (read_png(a)?, read_png(b)?);
     if ia.dimensions() != ib.dimensions() {
-        return Err(Fail(format!(
+        return Err(fail(format!(
             "{} is {}×{} but {} is {}×{}",
             a.display(),
             ia.width(),
@@ -475,7 +475,7 @@ fn compare(a: &Path, b: &Path, json: bool, heatmap: Option<&Path>) -> Result<(),
     );
     if let Some(hm) = heatmap {
         if hm.extension().and_then(|e| e.to_str()) != Some("png") {
-            return Err(Fail(format!(
+            return Err(fail(format!(
                 "--heatmap {}: must end in .png",
                 hm.display()
             )));
@@ -562,7 +562,7 @@ fn cycle_model(setup: &vv_pipeline::functional::Setup<'_>) -> Result<vv_cycle::C
             msg: format!("the simulated hardware deadlocked: {e}"),
             code: 3,
         },
-        other => Fail(other.to_string()),
+        other => fail(other.to_string()),
     })
 }
 
@@ -572,11 +572,11 @@ fn write_cost_map(path: &Path, cost: &[u32], w: u32, h: u32) -> Result<(), Fail>
     let max = cost.iter().copied().max().unwrap_or(0).max(1) as f64;
     let rgb: Vec<u8> = cost.iter().flat_map(|&c| ramp(c as f64 / max)).collect();
     let img = image::RgbImage::from_raw(w, h, rgb)
-        .ok_or_else(|| Fail("cost map size mismatch".into()))?;
+        .ok_or_else(|| fail("cost map size mismatch".into()))?;
     let tmp = vv_scene::frame::tmp_path(path);
     img.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| Fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| Fail(format!("{}: {e}", path.display())))?;
+        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 
@@ -706,7 +706,7 @@ fn run(
         "report.json",
         "report.md",
     ];
-    std::fs::create_dir_all(out).map_err(|e| Fail(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
     for f in outputs {
         guard_output(&out.join(f), &inputs)?;
     }
