@@ -325,18 +325,6 @@ fn collect(
     let mut work = Work::default();
     let mut image = Frame::new(setup.width, setup.height);
     let mut cost = vec![0u32; setup.pixels()];
-    let add = |a: &mut Counters, b: &Counters| {
-        a.nodes_visited += b.nodes_visited;
-        a.tests += b.tests;
-        a.quadric_bounds += b.quadric_bounds;
-        a.objects_dropped += b.objects_dropped;
-        a.culled_by_test += b.culled_by_test;
-        a.culled_by_done += b.culled_by_done;
-        a.uniform_segments += b.uniform_segments;
-        a.leaf_segments += b.leaf_segments;
-        a.hits += b.hits;
-        a.early_terminated_pixels += b.early_terminated_pixels;
-    };
     for id in std::iter::once(ids.setup)
         .chain(ids.subdivision.iter().copied())
         .chain(ids.evaluator.iter().copied())
@@ -346,18 +334,18 @@ fn collect(
     {
         match e.unit(id) {
             Some(Hw::Setup(u)) => {
-                add(&mut work.nodes, &u.counters);
+                work.nodes += &u.counters;
                 work.setup_culled_objects += u.culled_objects;
             }
             Some(Hw::Subdivision(u)) => {
-                add(&mut work.nodes, &u.counters);
+                work.nodes += &u.counters;
                 work.tested_then_culled += u.tested_then_culled;
                 work.culled_empty += u.culled_empty;
                 for (c, v) in cost.iter_mut().zip(&u.cost) {
                     *c += v;
                 }
             }
-            Some(Hw::Evaluator(u)) => add(&mut work.nodes, &u.counters),
+            Some(Hw::Evaluator(u)) => work.nodes += &u.counters,
             Some(Hw::Texture(u)) => {
                 let t = &u.stats;
                 work.texture.texels_fetched += t.texels_fetched;
@@ -373,7 +361,7 @@ fn collect(
     }
     for (i, &id) in ids.accumulator.iter().enumerate() {
         if let Some(Hw::Accumulator(a)) = e.unit(id) {
-            add(&mut work.nodes, &a.counters);
+            work.nodes += &a.counters;
             work.dropped_in_flight += a.dropped_in_flight;
             work.order_violations += a.order_violations;
             for y in 0..setup.height {

@@ -79,6 +79,22 @@ pub struct Counters {
     pub early_terminated_pixels: u64,
 }
 
+impl std::ops::AddAssign<&Counters> for Counters {
+    /// Sums work done in several places (the cycle model's units and pipelines).
+    fn add_assign(&mut self, o: &Counters) {
+        self.nodes_visited += o.nodes_visited;
+        self.tests += o.tests;
+        self.quadric_bounds += o.quadric_bounds;
+        self.objects_dropped += o.objects_dropped;
+        self.culled_by_test += o.culled_by_test;
+        self.culled_by_done += o.culled_by_done;
+        self.uniform_segments += o.uniform_segments;
+        self.leaf_segments += o.leaf_segments;
+        self.hits += o.hits;
+        self.early_terminated_pixels += o.early_terminated_pixels;
+    }
+}
+
 pub struct Render {
     pub image: Frame,
     pub counters: Counters,
