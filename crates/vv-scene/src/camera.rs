@@ -172,9 +172,12 @@ impl Camera {
         (b - a).normalize().dot(self.forward)
     }
 
-    /// World length of the part of the ray through (sx, sy) between screen depths z0 and z1.
+    /// World length of the part of the ray through (sx, sy) between screen depths z0 and z1
+    /// (z0 ≤ z1). Never negative: with an extreme near/far ratio eq. (4) is ill-conditioned and
+    /// a tiny segment's rounded length could come out below zero, which would make its opacity
+    /// negative.
     pub fn segment_length(&self, sx: f64, sy: f64, z0: f64, z1: f64) -> f64 {
-        (self.depth_of_sz(z1) - self.depth_of_sz(z0)) / self.ray_cos(sx, sy)
+        ((self.depth_of_sz(z1) - self.depth_of_sz(z0)) / self.ray_cos(sx, sy)).max(0.0)
     }
 }
 

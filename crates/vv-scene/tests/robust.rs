@@ -465,6 +465,17 @@ fn named_extreme_cases() {
         scene_with("(eye: [0.0, 0.0, 4.0], target: [0.0, 0.0, 0.0], up: [0.0, 1e-300, 1.0], fov_deg: 40.0, near: 1.0, far: 10.0, width: 8, height: 8)", ball),
         scene_with("(eye: [1e300, 0.0, 4.0], target: [-1e300, 0.0, 0.0], fov_deg: 40.0, near: 1.0, far: 10.0, width: 8, height: 8)", ball),
         scene_with("(eye: [0.0, 0.0, 4.0], target: [0.0, 0.0, 0.0], fov_deg: 40.0, near: 1.0, far: 10.0, width: 1, height: 8192)", ball),
+        // Found by extreme_numbers_never_panic: near 1e-9 makes eq. (4) so ill-conditioned that
+        // a tiny segment's length rounded below zero and a pixel went negative.
+        r#"(
+ camera: (eye: [0.0, 0.0, -0.36781794603117085], target: [0.0, 0.0, 0.0], up: [0.0, 1.0, 0.0], fov_deg: 1.0, near: 1e-9, far: 1.1261804191222404, width: 8, height: 8),
+ background: [0.0, 0.0, 0.0],
+ lights: [],
+ textures: [(name: "t", transform: (translate: [1.0, 0.0, 0.0], rotate_deg: [0.0, 0.0, 0.0], scale: [0.01, 0.01, 0.01]), parameterization: Layered, source: Noise(seed: 1, size: [8, 8, 4], octaves: 2, cells: 2))],
+ objects: [
+  (name: "o", shape: Cone(half_angle_deg: 77.86836085282634), transform: (translate: [0.0, -2.9626742339906618, 0.0], rotate_deg: [0.0, 0.0, 0.0], scale: [0.01, 0.01, 0.01]), perturbations: [], material: Translucent(color: [0.0, 0.0, 0.34771720852298105], density: 1e-6))
+ ],
+)"#.to_string(),
     ];
     let mut failures = Vec::new();
     for (i, src) in cases.iter().enumerate() {
