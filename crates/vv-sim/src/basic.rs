@@ -107,7 +107,7 @@ impl Stage {
             if now < ready {
                 if self.sleep_while_serving {
                     ctx.wake_at(ready);
-                    return Tick::Idle;
+                    return Tick::Occupied;
                 }
                 return Tick::Busy;
             }
@@ -304,8 +304,9 @@ impl Memory {
         } else if blocked {
             Tick::StalledOutput
         } else if let Some(&(due, _)) = self.inflight.front() {
+            // Requests in flight: the memory is occupied.
             ctx.wake_at(due);
-            Tick::Idle
+            Tick::Occupied
         } else {
             Tick::StarvedInput
         }

@@ -20,17 +20,27 @@ use crate::{FifoId, UnitId};
 
 const NEVER: u64 = u64::MAX;
 
-/// What a unit did in one tick. Anything but `Busy` promises that the tick
-/// changed no state (the engine also counts any push or pop as progress).
+/// What a unit did in one tick, and so which category its cycle counts in.
+/// Anything but `Busy` promises that the tick changed no state (the engine also
+/// counts any push or pop as progress for scheduling, but charges the cycle to the
+/// category the unit reported: a handshake alone does not make a unit busy).
+///
+/// The categories are occupancy, not handshakes: a unit whose datapath holds work
+/// (an operation issued this cycle or still in flight) is busy, whether or not it
+/// moved an item this cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Tick {
-    /// Made progress (popped, pushed, or changed internal state).
+    /// Made progress (popped, pushed, or changed internal state); counted busy.
     Busy,
-    /// Has something to send but an output FIFO refused it.
+    /// Changed nothing this tick, but the datapath holds work in flight (a multi-cycle
+    /// operation, a latency, an outstanding memory request); counted busy. The unit
+    /// must ask for a wake-up when that work completes.
+    Occupied,
+    /// Has a finished item to send but an output FIFO refused it, and nothing in flight.
     StalledOutput,
-    /// Waits for an input item that is not visible yet.
+    /// Nothing to do and nothing in flight: waits for an input item.
     StarvedInput,
-    /// Waits for a requested wake-up (e.g. a memory response) or has nothing to do.
+    /// Done for the frame (or waits on a requested wake-up with nothing in flight).
     Idle,
 }
 
@@ -39,6 +49,7 @@ impl Tick {
     pub fn label(self) -> &'static str {
         match self {
             Tick::Busy => "busy",
+            Tick::Occupied => "busy (work in flight)",
             Tick::StalledOutput => "stalled on output",
             Tick::StarvedInput => "starved on input",
             Tick::Idle => "idle",
@@ -182,7 +193,8 @@ pub struct Ctx<'a, M> {
     sched: &'a mut Sched,
     fifo_items: &'a mut u64,
     wake: u64,
-    ops: u32,
+    pops: u32,
+    pushes: u32,
     misuse: Option<(u32, PortOp)>,
 }
 
@@ -244,14 +256,15 @@ impl<M> Ctx<'_, M> {
         let item = q.pop(now)?;
         let writer = q.writer;
         *self.fifo_items -= 1;
-        self.ops += 1;
+        self.pops += 1;
         if self.smart {
             self.sched.wake(now, writer, now + 1);
         }
         Some(item)
     }
 
-    /// Items output `f` would accept now (capacity and width).
+    /// Words output `f` would accept now (capacity and the write port's slots left
+    /// this cycle).
     #[inline]
     pub fn room(&mut self, f: FifoId) -> usize {
         if !self.check(f, PortOp::Push) {
@@ -260,10 +273,26 @@ impl<M> Ctx<'_, M> {
         self.fifos[f.index()].room(self.now)
     }
 
-    /// Sends `item` on output `f`; it is visible to the reader `latency`
-    /// cycles later. A refusal hands the item back.
+    /// Whether output `f` would accept an item of `words` words now.
+    #[inline]
+    pub fn fits(&mut self, f: FifoId, words: u32) -> bool {
+        if !self.check(f, PortOp::Push) {
+            return false;
+        }
+        self.fifos[f.index()].fits(self.now, words)
+    }
+
+    /// Sends a one-word `item` on output `f` ([`Ctx::push_words`]).
     #[inline]
     pub fn push(&mut self, f: FifoId, item: M) -> Result<(), PushRefused<M>> {
+        self.push_words(f, item, 1)
+    }
+
+    /// Sends `item`, `words` words long, on output `f`; it is visible to the reader
+    /// `latency` cycles after its last word went over the link. A refusal hands the
+    /// item back.
+    #[inline]
+    pub fn push_words(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
         if !self.check(f, PortOp::Push) {
             return Err(PushRefused {
                 item,
@@ -272,10 +301,10 @@ impl<M> Ctx<'_, M> {
         }
         let now = self.now;
         let q = &mut self.fifos[f.index()];
-        let ready = q.push(now, item)?;
+        let ready = q.push(now, item, words)?;
         let reader = q.reader;
         *self.fifo_items += 1;
-        self.ops += 1;
+        self.pushes += 1;
         if self.smart {
             self.sched.wake(now, reader, ready);
         }
@@ -313,6 +342,8 @@ struct UnitState {
     ticks: u64,
     asleep: u64,
     listed: u64,
+    items_in: u64,
+    items_out: u64,
 }
 
 /// Whether a run ended or paused.
@@ -468,6 +499,8 @@ impl<M, U: Unit<M>> Engine<M, U> {
             ticks: 0,
             asleep: 0,
             listed: NEVER,
+            items_in: 0,
+            items_out: 0,
         });
         Ok(UnitId(id))
     }
@@ -658,13 +691,13 @@ impl<M, U: Unit<M>> Engine<M, U> {
             .collect();
         let report = |q: &Fifo<M>| FifoReport {
             name: q.spec.name.clone(),
-            occupancy: q.q.len() as u32,
+            occupancy: q.words as u32,
             capacity: q.spec.capacity,
         };
         let full_fifos = self
             .fifos
             .iter()
-            .filter(|q| q.q.len() >= q.spec.capacity as usize)
+            .filter(|q| q.words >= u64::from(q.spec.capacity))
             .map(report)
             .collect();
         let empty_fifos = self
@@ -752,11 +785,12 @@ impl<M, U: Unit<M>> Engine<M, U> {
             sched: &mut self.sched,
             fifo_items: &mut self.fifo_items,
             wake: NEVER,
-            ops: 0,
+            pops: 0,
+            pushes: 0,
             misuse: None,
         };
         let outcome = self.units[i].tick(&mut ctx);
-        let (ops, wake, misuse) = (ctx.ops, ctx.wake, ctx.misuse);
+        let (pops, pushes, wake, misuse) = (ctx.pops, ctx.pushes, ctx.wake, ctx.misuse);
         let s = &mut self.state[i];
         if let Some((f, op)) = misuse {
             return Err(SimError::PortMisuse {
@@ -769,8 +803,9 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 op,
             });
         }
-        let progress = outcome == Tick::Busy || ops > 0;
-        let outcome = if progress { Tick::Busy } else { outcome };
+        let progress = outcome == Tick::Busy || pops + pushes > 0;
+        s.items_in += u64::from(pops);
+        s.items_out += u64::from(pushes);
         add(&mut s.counters, outcome, 1);
         s.accounted = now + 1;
         s.last_tick = now;
@@ -807,8 +842,14 @@ impl<M, U: Unit<M>> Engine<M, U> {
                     }
                 }
                 for &f in &s.outputs {
-                    if self.fifos[f as usize].pop_cycle == now {
+                    let q = &self.fifos[f as usize];
+                    if q.pop_cycle == now {
                         at = at.min(now + 1);
+                    }
+                    // A write port still busy with a long item frees up later.
+                    let free = q.port_free_cycle();
+                    if free > now {
+                        at = at.min(free);
                     }
                 }
                 self.sched.scheduled[i] = NEVER;
@@ -838,7 +879,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
             let c = self.next_sample;
             let sample = Sample {
                 cycle: c,
-                fifo_occupancy: self.fifos.iter().map(|q| q.q.len() as u32).collect(),
+                fifo_occupancy: self.fifos.iter().map(|q| q.words as u32).collect(),
                 units: (0..self.units.len())
                     .map(|i| self.counters_until(i, c))
                     .collect(),
@@ -865,6 +906,8 @@ impl<M, U: Unit<M>> Engine<M, U> {
                     cycles: self.counters_until(i, end),
                     ticks: s.ticks,
                     asleep,
+                    items_in: s.items_in,
+                    items_out: s.items_out,
                 }
             })
             .collect();
@@ -892,6 +935,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
                     latency: q.spec.latency,
                     width: q.spec.width,
                     pushes: q.pushes,
+                    words: q.words_pushed,
                     pops: q.pops,
                     refused_pushes: refused,
                     max_occupancy: histogram.iter().rposition(|&n| n > 0).unwrap_or(0) as u32,
@@ -922,7 +966,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
 #[inline]
 fn add(c: &mut UnitCounters, t: Tick, n: u64) {
     match t {
-        Tick::Busy => c.busy += n,
+        Tick::Busy | Tick::Occupied => c.busy += n,
         Tick::StalledOutput => c.stalled_output += n,
         Tick::StarvedInput => c.starved_input += n,
         Tick::Idle => c.idle += n,

@@ -20,11 +20,16 @@ pub const MAX_CAPACITY: u32 = 1 << 20;
 pub struct FifoSpec {
     /// Name used in statistics and deadlock reports.
     pub name: String,
-    /// Items that may be in the FIFO at once, in flight or waiting (≥ 1).
+    /// Words that may be in the FIFO at once, in flight or waiting (≥ 1). An item
+    /// of `w` words takes `w` of them; an item larger than the whole capacity passes
+    /// only through an empty FIFO.
     pub capacity: u32,
     /// Cycles from push to earliest pop (≥ 1).
     pub latency: u32,
-    /// Items the FIFO accepts per cycle (≥ 1).
+    /// Words the FIFO transfers per cycle (≥ 1), on both ends: an item of `w` words
+    /// occupies the write port for `w / width` cycles (fractions carry over to the next
+    /// item) and becomes visible `latency` cycles after its last word was written; the
+    /// reader pops at most `width` words a cycle (always at least one item).
     pub width: u32,
 }
 
@@ -83,6 +88,7 @@ pub struct PushRefused<M> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub(crate) struct Slot<M> {
     pub ready: u64,
+    pub words: u32,
     pub item: M,
 }
 
@@ -95,16 +101,22 @@ pub(crate) struct Fifo<M> {
     pub writer: u32,
     pub reader: u32,
     pub q: VecDeque<Slot<M>>,
-    pub push_cycle: u64,
-    pub pushes_in_cycle: u32,
+    /// Words in `q`.
+    pub words: u64,
+    /// Write port time in word slots (`cycle · width + slot`): the first free slot.
+    pub port_free: u64,
     pub pop_cycle: u64,
+    /// Items and words popped in `pop_cycle`.
     pub pops_in_cycle: u32,
+    pub pop_words_in_cycle: u64,
     pub refused_cycle: u64,
     pub refused_in_cycle: u32,
     pub pushes: u64,
     pub pops: u64,
     pub refused: u64,
-    /// `hist[k]` = number of cycles that ended with occupancy `k`.
+    /// Words accepted.
+    pub words_pushed: u64,
+    /// `hist[k]` = number of cycles that ended with occupancy `k` words.
     pub hist: Vec<u64>,
     /// First cycle whose end occupancy is not yet in `hist`.
     pub hist_from: u64,
@@ -121,34 +133,54 @@ impl<M> Fifo<M> {
             spec,
             writer: NO_UNIT,
             reader: NO_UNIT,
-            push_cycle: NEVER,
-            pushes_in_cycle: 0,
+            words: 0,
+            port_free: 0,
             pop_cycle: NEVER,
             pops_in_cycle: 0,
+            pop_words_in_cycle: 0,
             refused_cycle: NEVER,
             refused_in_cycle: 0,
             pushes: 0,
             pops: 0,
             refused: 0,
+            words_pushed: 0,
             hist_from: 0,
         }
     }
 
     #[inline]
     fn note_occupancy_change(&mut self, now: u64) {
-        let len = self.q.len();
-        self.hist[len] += now - self.hist_from;
+        let k = (self.words as usize).min(self.hist.len() - 1);
+        self.hist[k] += now - self.hist_from;
         self.hist_from = now;
     }
 
-    /// Items that the reader may pop at `now`.
+    /// Whether the read port can still take `words` words this cycle.
+    #[inline]
+    fn read_port_takes(&self, now: u64, words: u32) -> bool {
+        self.pop_cycle != now
+            || self.pop_words_in_cycle + u64::from(words) <= u64::from(self.spec.width)
+    }
+
+    /// Items that have arrived at `now` (0 when the read port's width is used up for
+    /// the oldest one this cycle).
     #[inline]
     pub fn visible(&self, now: u64) -> usize {
+        match self.q.front() {
+            Some(f) if f.ready <= now && self.read_port_takes(now, f.words) => {}
+            _ => return 0,
+        }
         match self.q.back() {
             None => 0,
             Some(s) if s.ready <= now => self.q.len(),
             Some(_) => self.q.partition_point(|s| s.ready <= now),
         }
+    }
+
+    /// First cycle at which the write port has a free word slot.
+    #[inline]
+    pub fn port_free_cycle(&self) -> u64 {
+        self.port_free / u64::from(self.spec.width)
     }
 
     /// Visibility cycle of the first item not yet visible at `now`.
@@ -162,22 +194,45 @@ impl<M> Fifo<M> {
         }
     }
 
-    /// Room as seen by the writer at `now`: pops of this cycle do not count
-    /// yet, and the width budget is applied.
+    /// Words popped this cycle (their room is seen by the writer next cycle only).
+    #[inline]
+    fn popped_now(&self, now: u64) -> u64 {
+        if self.pop_cycle == now {
+            self.pop_words_in_cycle
+        } else {
+            0
+        }
+    }
+
+    /// Room in words as seen by the writer at `now`: pops of this cycle do not count
+    /// yet, and the write port's slots left in this cycle bound it.
     #[inline]
     pub fn room(&self, now: u64) -> usize {
-        let popped = if self.pop_cycle == now {
-            self.pops_in_cycle as usize
-        } else {
-            0
-        };
-        let pushed = if self.push_cycle == now {
-            self.pushes_in_cycle
-        } else {
-            0
-        };
-        let cap_room = (self.spec.capacity as usize).saturating_sub(self.q.len() + popped);
-        cap_room.min(self.spec.width.saturating_sub(pushed) as usize)
+        let w = u64::from(self.spec.width);
+        let port = (now.saturating_add(1).saturating_mul(w)).saturating_sub(self.port_free.max(now.saturating_mul(w)));
+        let cap_room = u64::from(self.spec.capacity).saturating_sub(self.words + self.popped_now(now));
+        cap_room.min(port) as usize
+    }
+
+    /// Whether an item of `words` words would be accepted at `now`.
+    #[inline]
+    pub fn fits(&self, now: u64, words: u32) -> bool {
+        self.refusal(now, words).is_none()
+    }
+
+    #[inline]
+    fn refusal(&self, now: u64, words: u32) -> Option<RefuseReason> {
+        let w = u64::from(self.spec.width);
+        if self.port_free >= now.saturating_add(1).saturating_mul(w) {
+            return Some(RefuseReason::WidthExhausted);
+        }
+        let held = self.words + self.popped_now(now);
+        let fits = held + u64::from(words) <= u64::from(self.spec.capacity);
+        // An item larger than the whole FIFO passes through an empty one.
+        if !fits && !(held == 0 && self.q.is_empty()) {
+            return Some(RefuseReason::Full);
+        }
+        None
     }
 
     #[inline]
@@ -191,7 +246,7 @@ impl<M> Fifo<M> {
     #[inline]
     pub fn pop(&mut self, now: u64) -> Option<M> {
         match self.q.front() {
-            Some(s) if s.ready <= now => {}
+            Some(s) if s.ready <= now && self.read_port_takes(now, s.words) => {}
             _ => return None,
         }
         self.note_occupancy_change(now);
@@ -199,39 +254,33 @@ impl<M> Fifo<M> {
         if self.pop_cycle != now {
             self.pop_cycle = now;
             self.pops_in_cycle = 0;
+            self.pop_words_in_cycle = 0;
         }
         self.pops_in_cycle += 1;
+        self.pop_words_in_cycle += u64::from(slot.words);
+        self.words -= u64::from(slot.words);
         self.pops += 1;
         Some(slot.item)
     }
 
-    /// Pushes or refuses. On success returns the visibility cycle.
+    /// Pushes an item of `words` words (≥ 1) or refuses. On success returns the
+    /// visibility cycle.
     #[inline]
-    pub fn push(&mut self, now: u64, item: M) -> Result<u64, PushRefused<M>> {
-        if self.push_cycle != now {
-            self.push_cycle = now;
-            self.pushes_in_cycle = 0;
-        }
-        let popped = if self.pop_cycle == now {
-            self.pops_in_cycle as usize
-        } else {
-            0
-        };
-        let reason = if self.pushes_in_cycle >= self.spec.width {
-            Some(RefuseReason::WidthExhausted)
-        } else if self.q.len() + popped >= self.spec.capacity as usize {
-            Some(RefuseReason::Full)
-        } else {
-            None
-        };
-        if let Some(reason) = reason {
+    pub fn push(&mut self, now: u64, item: M, words: u32) -> Result<u64, PushRefused<M>> {
+        let words = words.max(1);
+        if let Some(reason) = self.refusal(now, words) {
             self.refuse(now);
             return Err(PushRefused { item, reason });
         }
         self.note_occupancy_change(now);
-        let ready = now + u64::from(self.spec.latency);
-        self.q.push_back(Slot { ready, item });
-        self.pushes_in_cycle += 1;
+        let w = u64::from(self.spec.width);
+        let start = self.port_free.max(now.saturating_mul(w));
+        let end = start.saturating_add(u64::from(words));
+        self.port_free = end;
+        let ready = ((end - 1) / w).saturating_add(u64::from(self.spec.latency));
+        self.q.push_back(Slot { ready, words, item });
+        self.words += u64::from(words);
+        self.words_pushed += u64::from(words);
         self.pushes += 1;
         Ok(ready)
     }
@@ -249,7 +298,8 @@ impl<M> Fifo<M> {
     /// Closes the histogram at `end` (exclusive).
     pub fn hist_until(&self, end: u64) -> Vec<u64> {
         let mut h = self.hist.clone();
-        h[self.q.len()] += end.saturating_sub(self.hist_from);
+        let k = (self.words as usize).min(h.len() - 1);
+        h[k] += end.saturating_sub(self.hist_from);
         h
     }
 }
@@ -262,13 +312,13 @@ mod tests {
     fn visibility_room_and_width() {
         let mut f: Fifo<u32> = Fifo::new(FifoSpec::new("f", 3, 2, 2));
         assert_eq!(f.room(0), 2, "width-limited");
-        assert_eq!(f.push(0, 10).unwrap(), 2);
-        assert_eq!(f.push(0, 11).unwrap(), 2);
-        let r = f.push(0, 12).unwrap_err();
+        assert_eq!(f.push(0, 10, 1).unwrap(), 2);
+        assert_eq!(f.push(0, 11, 1).unwrap(), 2);
+        let r = f.push(0, 12, 1).unwrap_err();
         assert_eq!((r.item, r.reason), (12, RefuseReason::WidthExhausted));
         assert_eq!(f.room(1), 1, "capacity-limited");
-        assert_eq!(f.push(1, 12).unwrap(), 3);
-        assert_eq!(f.push(1, 13).unwrap_err().reason, RefuseReason::Full);
+        assert_eq!(f.push(1, 12, 1).unwrap(), 3);
+        assert_eq!(f.push(1, 13, 1).unwrap_err().reason, RefuseReason::Full);
         // Nothing visible before the latency has passed.
         assert_eq!((f.visible(1), f.peek(1)), (0, None));
         assert_eq!(f.next_arrival(1), Some(2));
@@ -277,7 +327,7 @@ mod tests {
         assert_eq!(f.pop(2), Some(10));
         // The pop of cycle 2 does not free room before cycle 3.
         assert_eq!(f.room(2), 0);
-        assert_eq!(f.push(2, 13).unwrap_err().reason, RefuseReason::Full);
+        assert_eq!(f.push(2, 13, 1).unwrap_err().reason, RefuseReason::Full);
         assert_eq!(f.room(3), 1);
         assert_eq!(f.pop(2), Some(11));
         assert_eq!(f.pop(2), None, "item 12 visible at 3 only");
@@ -286,6 +336,33 @@ mod tests {
         // End-of-cycle occupancy: c0:2 c1:3 c2:1 c3:0, then 0 until 5.
         assert_eq!(f.hist_until(5), vec![2, 1, 1, 1]);
         assert_eq!((f.pushes, f.pops, f.refused), (3, 3, 3));
+    }
+
+    #[test]
+    fn items_are_sized_in_words() {
+        // 8 words of capacity, 2 words a cycle, latency 1.
+        let mut f: Fifo<u32> = Fifo::new(FifoSpec::new("f", 8, 1, 2));
+        // 5 words take the write port for cycles 0, 1 and half of 2: visible at 2 + 1.
+        assert_eq!(f.push(0, 1, 5).unwrap(), 3);
+        assert_eq!(f.push(0, 2, 1).unwrap_err().reason, RefuseReason::WidthExhausted);
+        assert_eq!(f.port_free_cycle(), 2);
+        assert_eq!(f.room(1), 0, "write port busy all of cycle 1");
+        // Cycle 2: one slot left on the port, 3 words of capacity.
+        assert_eq!(f.room(2), 1);
+        assert_eq!(f.push(2, 2, 1).unwrap(), 3);
+        assert_eq!(f.push(3, 3, 3).unwrap_err().reason, RefuseReason::Full);
+        assert_eq!(f.words, 6);
+        // The read port takes 2 words a cycle, but always one item.
+        assert_eq!(f.visible(3), 2);
+        assert_eq!(f.pop(3), Some(1));
+        assert_eq!(f.visible(3), 0, "5 words popped this cycle");
+        assert_eq!(f.pop(3), None);
+        assert_eq!(f.pop(4), Some(2));
+        // An item larger than the FIFO passes an empty one only.
+        assert_eq!(f.push(4, 9, 20).unwrap_err().reason, RefuseReason::Full);
+        assert!(f.fits(5, 20));
+        assert_eq!(f.push(5, 9, 20).unwrap(), 5 + 9 + 1);
+        assert_eq!(f.words_pushed, 26);
     }
 
     #[test]

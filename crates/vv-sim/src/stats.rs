@@ -52,13 +52,13 @@ pub struct Stat {
 /// starved_input + idle` is the number of cycles simulated so far.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct UnitCounters {
-    /// Cycles in which the unit made progress.
+    /// Cycles in which the unit's datapath held work (an operation issued or in flight).
     pub busy: u64,
-    /// Cycles without progress because an output FIFO refused.
+    /// Cycles with a finished item refused downstream and nothing in flight.
     pub stalled_output: u64,
-    /// Cycles without progress because an input FIFO had nothing.
+    /// Cycles with nothing to do and nothing in flight, waiting for input.
     pub starved_input: u64,
-    /// Cycles without progress waiting for time or with nothing to do.
+    /// Cycles after the unit was done for the frame.
     pub idle: u64,
 }
 
@@ -80,31 +80,34 @@ pub struct UnitStats {
     pub ticks: u64,
     /// Cycles the unit was not ticked (smart mode only; 0 in naive mode).
     pub asleep: u64,
+    /// Items popped from its input links (handshakes in).
+    pub items_in: u64,
+    /// Items pushed on its output links (handshakes out).
+    pub items_out: u64,
 }
 
 impl UnitStats {
     /// Descriptions of every per-unit statistic, in [`UnitStats::flatten`] order.
-    pub const DESCRIPTORS: [StatDesc; 6] = [
+    pub const DESCRIPTORS: [StatDesc; 8] = [
         StatDesc {
             name: "busy",
             unit: "cycles",
-            description: "cycles in which the unit made progress",
+            description: "cycles in which the unit's datapath held work (an operation issued this cycle or in flight)",
         },
         StatDesc {
             name: "stalled_output",
             unit: "cycles",
-            description: "cycles without progress because a downstream FIFO was full",
+            description: "cycles with a finished item refused by a full downstream link and nothing in flight",
         },
         StatDesc {
             name: "starved_input",
             unit: "cycles",
-            description: "cycles without progress because an input FIFO had nothing visible",
+            description: "cycles with nothing to do and nothing in flight, waiting for an input item",
         },
         StatDesc {
             name: "idle",
             unit: "cycles",
-            description:
-                "cycles without progress waiting for a requested wake-up or with nothing to do",
+            description: "cycles after the unit was done for the frame",
         },
         StatDesc {
             name: "ticks",
@@ -115,6 +118,16 @@ impl UnitStats {
             name: "asleep",
             unit: "cycles",
             description: "cycles the unit was skipped by smart ticking",
+        },
+        StatDesc {
+            name: "items_in",
+            unit: "items",
+            description: "items popped from the unit's input links (handshakes in)",
+        },
+        StatDesc {
+            name: "items_out",
+            unit: "items",
+            description: "items pushed on the unit's output links (handshakes out)",
         },
     ];
 
@@ -127,6 +140,8 @@ impl UnitStats {
             self.cycles.idle,
             self.ticks,
             self.asleep,
+            self.items_in,
+            self.items_out,
         ];
         Self::DESCRIPTORS
             .iter()
@@ -155,6 +170,8 @@ pub struct FifoStats {
     pub width: u32,
     /// Accepted pushes.
     pub pushes: u64,
+    /// Words accepted (an item of w words counts w).
+    pub words: u64,
     /// Pops.
     pub pops: u64,
     /// Refused push attempts (full or width used up).
@@ -169,11 +186,11 @@ pub struct FifoStats {
 
 impl FifoStats {
     /// Descriptions of every per-FIFO statistic, in [`FifoStats::flatten`] order.
-    pub const DESCRIPTORS: [StatDesc; 10] = [
+    pub const DESCRIPTORS: [StatDesc; 11] = [
         StatDesc {
             name: "capacity",
-            unit: "items",
-            description: "items the FIFO holds at once, in flight plus waiting",
+            unit: "words",
+            description: "words the FIFO holds at once, in flight plus waiting",
         },
         StatDesc {
             name: "latency",
@@ -182,13 +199,18 @@ impl FifoStats {
         },
         StatDesc {
             name: "width",
-            unit: "items/cycle",
-            description: "pushes accepted per cycle",
+            unit: "words/cycle",
+            description: "words transferred per cycle at each end",
         },
         StatDesc {
             name: "pushes",
             unit: "items",
             description: "accepted pushes",
+        },
+        StatDesc {
+            name: "words",
+            unit: "words",
+            description: "words accepted",
         },
         StatDesc {
             name: "pops",
@@ -202,18 +224,18 @@ impl FifoStats {
         },
         StatDesc {
             name: "max_occupancy",
-            unit: "items",
+            unit: "words",
             description: "largest occupancy at the end of a cycle",
         },
         StatDesc {
             name: "mean_occupancy",
-            unit: "items",
+            unit: "words",
             description: "mean occupancy at the end of a cycle",
         },
         StatDesc {
             name: "histogram",
             unit: "cycles",
-            description: "bucket k: cycles that ended with k items in the FIFO",
+            description: "bucket k: cycles that ended with k words in the FIFO",
         },
         StatDesc {
             name: "histogram_total",
@@ -229,6 +251,7 @@ impl FifoStats {
             StatValue::Count(self.latency.into()),
             StatValue::Count(self.width.into()),
             StatValue::Count(self.pushes),
+            StatValue::Count(self.words),
             StatValue::Count(self.pops),
             StatValue::Count(self.refused_pushes),
             StatValue::Count(self.max_occupancy.into()),

@@ -216,19 +216,24 @@ fn statistics_sum_to_cycle_count_and_are_described() {
         let o = outcome(&net, mode, &[], &[], None);
         check_invariants(&o);
         let mem = o.stats.unit("memory").unwrap();
-        assert!(mem.cycles.idle >= 5 * 199, "memory waits on time: {mem:?}");
+        assert!(
+            mem.cycles.busy >= 5 * 199,
+            "memory is occupied while requests are in flight: {mem:?}"
+        );
+        assert_eq!(mem.items_in, 5, "{mem:?}");
+        assert_eq!(mem.items_out, 5, "{mem:?}");
         let req = o.stats.unit("requester").unwrap();
         assert!(
             req.cycles.starved_input > 5 * 200,
             "requester waits for responses: {req:?}"
         );
         let flat = o.stats.flatten();
-        let expected_len = 2 + o.stats.units.len() * 6 + o.stats.fifos.len() * 10;
+        let expected_len = 2 + o.stats.units.len() * 8 + o.stats.fifos.len() * 11;
         assert_eq!(flat.len(), expected_len);
         assert!(flat
             .iter()
             .all(|s| !s.unit.is_empty() && !s.description.is_empty()));
-        assert!(flat.iter().any(|s| s.name == "unit.memory.idle"));
+        assert!(flat.iter().any(|s| s.name == "unit.memory.items_in"));
         assert!(flat.iter().any(|s| s.name == "fifo.req0.mean_occupancy"));
         // Serialisable.
         let json = serde_json::to_string(&o.stats).unwrap();
@@ -418,7 +423,7 @@ fn watchdog_must_exceed_legitimate_waits() {
         let SimError::Deadlock(r) = err else { panic!() };
         // Request popped at 1, progress stops after cycle 1; fires 150 cycles later.
         assert_eq!((r.stalled_since, r.cycle), (2, 151));
-        assert_eq!(r.units[1].state, Tick::Idle);
+        assert_eq!(r.units[1].state, Tick::Occupied);
         let long = EngineConfig {
             mode,
             watchdog_cycles: 250,
