@@ -131,6 +131,15 @@ impl ArchConfig {
         Ok(cfg)
     }
 
+    /// This architecture with `PATH=VALUE` overrides applied in order (`--set`), validated
+    /// (see [`crate::overrides`]).
+    pub fn with_overrides<S: AsRef<str>>(
+        &self,
+        sets: &[S],
+    ) -> Result<ArchConfig, crate::overrides::OverrideError> {
+        crate::overrides::apply(self, sets)
+    }
+
     /// Checks every field; the error carries the field path.
     pub fn validate(&self) -> Result<(), Invalid> {
         let d = &self.datapath;

@@ -7,13 +7,17 @@
 //!   so the two cannot drift.
 //! * [`functional`] — the bit-true functional model: the golden model's traversal
 //!   (`vv_ref::golden`) executed with those functions.
+//! * [`overrides`] — `--set PATH=VALUE`: one field of an architecture replaced by its dotted
+//!   serde path, then the whole validated again.
 
 pub mod arch;
 pub mod datapath;
 pub mod functional;
+pub mod overrides;
 pub mod timing;
 
 pub use arch::{ArchConfig, DatapathConfig, BASELINE_RON, NARROW_RON};
 pub use datapath::Units;
 pub use functional::{render, Render};
+pub use overrides::{Override, OverrideError};
 pub use timing::CycleConfig;
