@@ -38,6 +38,19 @@ enum Model {
     Fixed,
 }
 
+/// The architecture of the fixed and cycle models: a file and field overrides.
+#[derive(clap::Args, Clone)]
+struct ArchArgs {
+    /// Architecture file (RON) of the fixed model; the built-in baseline when absent.
+    #[arg(long)]
+    arch: Option<PathBuf>,
+    /// Override one field of the architecture by its dotted path, e.g.
+    /// `cycle.skips.texture_bypass=false`; VALUE is RON as in the file. Repeatable, applied in
+    /// order, then the architecture is validated (docs/ARCHITECTURES.md).
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    set: Vec<String>,
+}
+
 #[derive(clap::Args, Clone)]
 struct SceneArgs {
     /// Scene file (RON); the built-in Figure 4 scene when absent.
@@ -86,9 +99,8 @@ enum Cmd {
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
-        /// Architecture file (RON) of the fixed model; the built-in baseline when absent.
-        #[arg(long)]
-        arch: Option<PathBuf>,
+        #[command(flatten)]
+        arch: ArchArgs,
         #[command(flatten)]
         golden: GoldenArgs,
     },
@@ -99,6 +111,10 @@ enum Cmd {
         /// Validate FILE as an architecture file.
         #[arg(long)]
         arch: bool,
+        /// Override one field of the architecture file by its dotted path before validating
+        /// it, e.g. `cycle.pipelines=2` (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
     },
     /// Compare two PNG images of the same size: PSNR, max/mean error, SSIM.
     Compare {
@@ -123,9 +139,8 @@ enum Cmd {
         /// Skip the (slow) ground truth.
         #[arg(long)]
         no_truth: bool,
-        /// Architecture file (RON) of the fixed model; the built-in baseline when absent.
-        #[arg(long)]
-        arch: Option<PathBuf>,
+        #[command(flatten)]
+        arch: ArchArgs,
         #[command(flatten)]
         golden: GoldenArgs,
     },
@@ -178,18 +193,28 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             out,
             arch,
             golden,
-        } => render(&scene, model, &out, arch.as_deref(), &golden),
-        Cmd::Check { file, arch } => {
+        } => render(&scene, model, &out, &arch, &golden),
+        Cmd::Check { file, arch, set } => {
             let is_arch = arch
                 || std::fs::read_to_string(&file)
                     .map(|s| looks_like_arch(&s))
                     .unwrap_or(false);
             if is_arch {
-                ArchConfig::load(&file)?;
+                ArchConfig::load(&file)?.with_overrides(&set)?;
             } else {
+                if let Some(s) = set.first() {
+                    return Err(fail(format!(
+                        "--set {s}: {} is a scene; --set overrides fields of an architecture file (check --arch FILE)",
+                        file.display()
+                    )));
+                }
                 Scene::load(&file)?;
             }
-            println!("{}: ok", file.display());
+            if set.is_empty() {
+                println!("{}: ok", file.display());
+            } else {
+                println!("{} with --set {}: ok", file.display(), set.join(" --set "));
+            }
             Ok(())
         }
         Cmd::Compare {
@@ -204,7 +229,7 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             no_truth,
             arch,
             golden,
-        } => run(&scene, &out, no_truth, arch.as_deref(), &golden),
+        } => run(&scene, &out, no_truth, &arch, &golden),
     }
 }
 
@@ -259,12 +284,14 @@ fn looks_like_arch(src: &str) -> bool {
     })
 }
 
-/// The architecture: the file given, or the built-in baseline.
-fn load_arch(path: Option<&Path>) -> Result<(ArchConfig, String), Fail> {
-    match path {
-        Some(p) => Ok((ArchConfig::load(p)?, p.display().to_string())),
-        None => Ok((ArchConfig::baseline(), DEFAULT_ARCH_NAME.to_string())),
-    }
+/// The architecture: the file given, or the built-in baseline, with the `--set` overrides
+/// applied and validated.
+fn load_arch(args: &ArchArgs) -> Result<(ArchConfig, String), Fail> {
+    let (arch, name) = match &args.arch {
+        Some(p) => (ArchConfig::load(p)?, p.display().to_string()),
+        None => (ArchConfig::baseline(), DEFAULT_ARCH_NAME.to_string()),
+    };
+    Ok((arch.with_overrides(&args.set)?, name))
 }
 
 /// The algorithm parameters: `base` (an arch file's) overridden by the flags given.
@@ -337,9 +364,11 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
 }
 
 #[derive(Serialize)]
-struct RenderReport<C: Serialize> {
+struct RenderReport<'a, C: Serialize> {
     model: &'static str,
     scene: String,
+    /// The `--set` options applied to the architecture, as given.
+    overrides: &'a [String],
     width: u32,
     height: u32,
     wall_s: f64,
@@ -350,7 +379,7 @@ fn render(
     args: &SceneArgs,
     model: Model,
     out: &Path,
-    arch_path: Option<&Path>,
+    arch_args: &ArchArgs,
     g: &GoldenArgs,
 ) -> Result<(), Fail> {
     if out.extension().and_then(|e| e.to_str()) != Some("png") {
@@ -360,7 +389,8 @@ fn render(
     guard_output(out, &inputs)?;
     let json_path = out.with_extension("json");
     guard_output(&json_path, &inputs)?;
-    let (arch, arch_name) = load_arch(arch_path)?;
+    let (arch, arch_name) = load_arch(arch_args)?;
+    let overrides = arch_args.set.as_slice();
     let scene = load_scene(args)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let name = args
@@ -376,6 +406,7 @@ fn render(
             serde_json::to_string_pretty(&RenderReport {
                 model: "float",
                 scene: name,
+                overrides,
                 width: w,
                 height: h,
                 wall_s: start.elapsed().as_secs_f64(),
@@ -388,6 +419,7 @@ fn render(
             serde_json::to_string_pretty(&RenderReport {
                 model: "truth",
                 scene: name,
+                overrides,
                 width: w,
                 height: h,
                 wall_s: start.elapsed().as_secs_f64(),
@@ -403,6 +435,7 @@ fn render(
                 model: &'static str,
                 scene: String,
                 arch: String,
+                overrides: &'a [String],
                 width: u32,
                 height: u32,
                 wall_s: f64,
@@ -413,6 +446,7 @@ fn render(
                 model: "fixed",
                 scene: name,
                 arch: arch_name,
+                overrides,
                 width: w,
                 height: h,
                 wall_s: start.elapsed().as_secs_f64(),
@@ -512,6 +546,8 @@ fn error_between(a: &Frame, b: &Frame) -> vv_report::ImageError {
 struct RunReport {
     scene: String,
     arch: String,
+    /// The `--set` options applied to the architecture, as given.
+    overrides: Vec<String>,
     width: u32,
     height: u32,
     pixels: u64,
@@ -597,6 +633,10 @@ fn markdown(r: &RunReport) -> String {
         "Scene `{}`, architecture `{}`, {}×{} pixels.\n",
         r.scene, r.arch, r.width, r.height
     );
+    if !r.overrides.is_empty() {
+        let sets: Vec<String> = r.overrides.iter().map(|o| format!("`--set {o}`")).collect();
+        let _ = writeln!(m, "Architecture overrides: {}.\n", sets.join(", "));
+    }
     let _ = writeln!(m, "| metric | value |\n|---|---|");
     let _ = writeln!(m, "| cycles | {} |", c.cycles);
     let _ = writeln!(m, "| clock | {} MHz |", c.clock_mhz);
@@ -686,15 +726,15 @@ fn run(
     args: &SceneArgs,
     out: &Path,
     no_truth: bool,
-    arch_path: Option<&Path>,
+    arch_args: &ArchArgs,
     g: &GoldenArgs,
 ) -> Result<(), Fail> {
-    let (arch, arch_name) = load_arch(arch_path)?;
+    let (arch, arch_name) = load_arch(arch_args)?;
     let scene = load_scene(args)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let arch = fixed_arch(&arch, cfg)?;
     let mut inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
-    inputs.extend(arch_path);
+    inputs.extend(arch_args.arch.as_deref());
     let outputs = [
         "image.png",
         "float.png",
@@ -741,13 +781,17 @@ fn run(
     #[derive(Serialize)]
     struct Resolved<'a> {
         scene: &'a vv_scene::SceneDef,
+        /// The architecture with every override (`--set` and the algorithm flags) applied.
         arch: &'a ArchConfig,
+        /// The `--set` options, as given (already applied to `arch`).
+        overrides: &'a [String],
         truth: TruthConfig,
     }
     let resolved = ron::ser::to_string_pretty(
         &Resolved {
             scene: &scene.def,
             arch: &arch,
+            overrides: &arch_args.set,
             truth: TruthConfig::default(),
         },
         ron::ser::PrettyConfig::default(),
@@ -767,6 +811,7 @@ fn run(
     let report = RunReport {
         scene: name,
         arch: arch_name,
+        overrides: arch_args.set.clone(),
         width: w,
         height: h,
         pixels: w as u64 * h as u64,
@@ -805,6 +850,9 @@ fn run(
         "scene        {} ({}×{}), arch {}",
         report.scene, w, h, report.arch
     );
+    if !report.overrides.is_empty() {
+        println!("overrides    --set {}", report.overrides.join(" --set "));
+    }
     println!(
         "cycles       {} ({:.1} fps at {} MHz, {} pipeline(s))",
         c.cycles, c.fps, c.clock_mhz, c.pipelines
