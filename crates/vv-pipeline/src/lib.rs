@@ -2,6 +2,8 @@
 //!
 //! * [`arch`] — the architecture config (`configs/arch/*.ron`): word lengths and LUTs of every
 //!   datapath plus the algorithm parameters, validated with located errors.
+//! * [`cull`] — setup culling: a conservative world-space test of each object against the
+//!   view volume (and, per tile, against a tile's sub-frustum).
 //! * [`datapath`] — one module per hardware unit's maths, as pure functions of explicit inputs
 //!   and an event sink. The bit-true functional model calls them, and so will the cycle model,
 //!   so the two cannot drift.
@@ -11,6 +13,7 @@
 //!   serde path, then the whole validated again.
 
 pub mod arch;
+pub mod cull;
 pub mod datapath;
 pub mod functional;
 pub mod overrides;
