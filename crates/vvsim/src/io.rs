@@ -1,0 +1,76 @@
+//! Output files: the guard against overwriting an input, atomic writes, PNG reading and the
+//! heatmaps (error and cost maps).
+
+use crate::{fail, Fail};
+use std::path::Path;
+
+/// Refuses to write an output over the scene it was made from.
+pub(crate) fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
+    let canon = |p: &Path| std::fs::canonicalize(p).ok();
+    if let Some(o) = canon(out) {
+        if inputs.iter().any(|i| canon(i).as_ref() == Some(&o)) {
+            return Err(fail(format!(
+                "{}: refusing to overwrite an input file",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Writes text atomically: a temporary sibling, then a rename.
+pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
+    let tmp = vv_scene::frame::tmp_path(path);
+    std::fs::write(&tmp, text).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+pub(crate) fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
+    Ok(image::open(p)
+        .map_err(|e| fail(format!("{}: {e}", p.display())))?
+        .to_rgb8())
+}
+
+/// Per pixel, the largest channel difference of two 8-bit RGB images, colour-mapped:
+/// black (0) → red → yellow → white (16 levels or more).
+fn heatmap_rgb(a: &[u8], b: &[u8]) -> Vec<u8> {
+    a.chunks_exact(3)
+        .zip(b.chunks_exact(3))
+        .flat_map(|(p, q)| {
+            let d = (0..3).map(|k| p[k].abs_diff(q[k])).max().unwrap_or(0);
+            ramp(d as f64 / 16.0)
+        })
+        .collect()
+}
+
+pub(crate) fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> Result<(), Fail> {
+    let img = image::RgbImage::from_raw(w, h, heatmap_rgb(a, b))
+        .ok_or_else(|| fail("heatmap size mismatch".into()))?;
+    let tmp = vv_scene::frame::tmp_path(path);
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+/// Per-pixel cost (node visits at pixel level) as a heatmap, black → red → yellow → white at
+/// the frame's maximum.
+pub(crate) fn write_cost_map(path: &Path, cost: &[u32], w: u32, h: u32) -> Result<(), Fail> {
+    let max = cost.iter().copied().max().unwrap_or(0).max(1) as f64;
+    let rgb: Vec<u8> = cost.iter().flat_map(|&c| ramp(c as f64 / max)).collect();
+    let img = image::RgbImage::from_raw(w, h, rgb)
+        .ok_or_else(|| fail("cost map size mismatch".into()))?;
+    let tmp = vv_scene::frame::tmp_path(path);
+    img.save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+    Ok(())
+}
+
+/// The colour ramp of heatmaps: t ∈ [0, 1] from black through red and yellow to white.
+fn ramp(t: f64) -> [u8; 3] {
+    let t = t.clamp(0.0, 1.0);
+    let r = |lo: f64| (((t - lo) * 3.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+    [r(0.0), r(1.0 / 3.0), r(2.0 / 3.0)]
+}

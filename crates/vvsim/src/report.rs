@@ -1,0 +1,165 @@
+//! The report of `vvsim run`: `report.json` (fields defined in docs/REPORTS.md) and its
+//! markdown rendering, `report.md`.
+
+use serde::Serialize;
+use vv_scene::Frame;
+
+/// The error of `b` against `a`, on their 8-bit quantisations.
+pub(crate) fn error_between(a: &Frame, b: &Frame) -> vv_report::ImageError {
+    vv_report::compare(
+        &a.to_rgb8(),
+        &b.to_rgb8(),
+        a.width as usize,
+        a.height as usize,
+    )
+}
+
+/// `report.json` of `vvsim run` (docs/REPORTS.md).
+#[derive(Serialize)]
+pub(crate) struct RunReport {
+    pub(crate) scene: String,
+    pub(crate) arch: String,
+    /// The `--set` options applied to the architecture, as given.
+    pub(crate) overrides: Vec<String>,
+    pub(crate) width: u32,
+    pub(crate) height: u32,
+    pub(crate) pixels: u64,
+    #[serde(flatten)]
+    pub(crate) cycle: vv_cycle::report::CycleReport,
+    pub(crate) fixed_point: vv_pipeline::functional::FixedPointSummary,
+    pub(crate) error: ErrorReport,
+    /// The cycle model's image equals the bit-true functional model's, bit for bit.
+    pub(crate) bit_exact_vs_functional: bool,
+    /// Work of the untimed models.
+    pub(crate) models: Models,
+    pub(crate) host: Host,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Models {
+    pub(crate) float: vv_ref::Counters,
+    pub(crate) fixed: vv_ref::Counters,
+    pub(crate) truth: Option<vv_truth::Counters>,
+}
+
+#[derive(Serialize)]
+pub(crate) struct ErrorReport {
+    pub(crate) fixed_vs_float: vv_report::ImageError,
+    pub(crate) float_vs_truth: Option<vv_report::ImageError>,
+    /// The cycle model against the float golden model (equals fixed_vs_float when bit exact).
+    pub(crate) cycle_vs_float: vv_report::ImageError,
+}
+
+#[derive(Serialize)]
+pub(crate) struct Host {
+    /// Wall-clock seconds of the whole run.
+    pub(crate) wall_s: f64,
+    pub(crate) cycle_s: f64,
+    pub(crate) fixed_s: f64,
+    pub(crate) float_s: f64,
+    pub(crate) truth_s: Option<f64>,
+    /// Simulated cycles per host second (cycle model).
+    pub(crate) cycles_per_s: f64,
+    /// Host time over simulated time at clock_mhz.
+    pub(crate) slowdown: f64,
+}
+
+/// `report.md`: the report as tables for people.
+pub(crate) fn markdown(r: &RunReport) -> String {
+    use std::fmt::Write;
+    let mut m = String::new();
+    let c = &r.cycle;
+    let _ = writeln!(m, "# vvsim run report\n");
+    let _ = writeln!(
+        m,
+        "Scene `{}`, architecture `{}`, {}×{} pixels.\n",
+        r.scene, r.arch, r.width, r.height
+    );
+    if !r.overrides.is_empty() {
+        let sets: Vec<String> = r.overrides.iter().map(|o| format!("`--set {o}`")).collect();
+        let _ = writeln!(m, "Architecture overrides: {}.\n", sets.join(", "));
+    }
+    let _ = writeln!(m, "| metric | value |\n|---|---|");
+    let _ = writeln!(m, "| cycles | {} |", c.cycles);
+    let _ = writeln!(m, "| clock | {} MHz |", c.clock_mhz);
+    let _ = writeln!(m, "| frames per second | {:.1} |", c.fps);
+    let _ = writeln!(m, "| pipelines | {} |", c.pipelines);
+    let _ = writeln!(
+        m,
+        "| bottleneck | {} ({:.1}% busy) |",
+        c.bottleneck.unit,
+        c.bottleneck.utilization * 100.0
+    );
+    let _ = writeln!(
+        m,
+        "| bit exact vs functional | {} |",
+        r.bit_exact_vs_functional
+    );
+    let e = &r.error.fixed_vs_float;
+    let _ = writeln!(
+        m,
+        "| fixed vs float | PSNR {:.2} dB, max {}, SSIM {:.4} |",
+        e.psnr_db, e.max_abs, e.ssim
+    );
+    if let Some(e) = &r.error.float_vs_truth {
+        let _ = writeln!(
+            m,
+            "| float vs truth | PSNR {:.2} dB, max {}, SSIM {:.4} |",
+            e.psnr_db, e.max_abs, e.ssim
+        );
+    }
+    let _ = writeln!(
+        m,
+        "| fixed-point overflows | {} ({} saturations, {} wraps) |",
+        r.fixed_point.overflows, r.fixed_point.saturations, r.fixed_point.wraps
+    );
+    let _ = writeln!(
+        m,
+        "| host | {:.2} s, {:.0} cycles/s, slowdown {:.0}× |\n",
+        r.host.wall_s, r.host.cycles_per_s, r.host.slowdown
+    );
+    let _ = writeln!(m, "## Units (cycles)\n\n| unit | busy | stalled | starved | idle | utilisation |\n|---|---|---|---|---|---|");
+    for (n, u) in &c.units {
+        let _ = writeln!(
+            m,
+            "| {n} | {} | {} | {} | {} | {:.1}% |",
+            u.busy,
+            u.stalled,
+            u.starved,
+            u.idle,
+            u.utilization * 100.0
+        );
+    }
+    let _ = writeln!(m, "\n## Links\n\n| link | capacity | pushes | refused | max occupancy | mean occupancy |\n|---|---|---|---|---|---|");
+    for (n, f) in &c.fifos {
+        let _ = writeln!(
+            m,
+            "| {n} | {} | {} | {} | {} | {:.2} |",
+            f.capacity, f.pushes, f.refused, f.max_occupancy, f.mean_occupancy
+        );
+    }
+    let _ = writeln!(m, "\n## Skips\n\n| skip | on | saved |\n|---|---|---|");
+    for (n, s) in &c.skips {
+        let saved: Vec<String> = s.saved.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        let _ = writeln!(m, "| {n} | {} | {} |", s.enabled, saved.join(", "));
+    }
+    let w = &c.work;
+    let _ = writeln!(m, "\n## Work\n\n| counter | value |\n|---|---|");
+    for (k, v) in [
+        ("nodes visited", w.nodes.nodes_visited),
+        ("node×object tests", w.nodes.tests),
+        ("culled by test", w.nodes.culled_by_test),
+        ("culled by done-mask", w.nodes.culled_by_done),
+        ("uniform segments", w.nodes.uniform_segments),
+        ("leaf segments", w.nodes.leaf_segments),
+        ("hits", w.nodes.hits),
+        ("early-terminated pixels", w.nodes.early_terminated_pixels),
+        ("dropped in flight", w.dropped_in_flight),
+        ("texels fetched", w.texture.texels_fetched),
+        ("cache hits", w.texture.cache_hits),
+        ("cache misses", w.texture.cache_misses),
+    ] {
+        let _ = writeln!(m, "| {k} | {v} |");
+    }
+    m
+}
