@@ -1,6 +1,7 @@
 //! `vvsim run`: the main job. All four models on one scene, the images, the resolved
 //! configuration and the report.
 
+use crate::failure::{check_bit_exact, sim_failure};
 use crate::io::{guard_output, write_atomic, write_cost_map, write_heatmap};
 use crate::load::{fixed_arch, golden_config, load_arch, load_scene, DEFAULT_SCENE_NAME};
 use crate::report::{error_between, markdown, ErrorReport, Host, Models, RunReport};
@@ -11,19 +12,10 @@ use std::time::Instant;
 use vv_pipeline::ArchConfig;
 use vv_truth::TruthConfig;
 
-/// Runs the cycle model; a deadlock is exit code 3 with the watchdog's diagnosis.
-fn cycle_model(setup: &vv_pipeline::functional::Setup<'_>) -> Result<vv_cycle::CycleRun, Fail> {
-    vv_cycle::run(setup).map_err(|e| match e {
-        vv_sim::SimError::Deadlock(_) => Fail {
-            msg: format!("the simulated hardware deadlocked: {e}"),
-            code: 3,
-        },
-        other => fail(other.to_string()),
-    })
-}
-
 /// `vvsim run`: cycle, bit-true, float golden and (unless `no_truth`) ground-truth models
-/// on one scene, written into the folder `out`.
+/// on one scene, written into the folder `out`. A deadlock is exit code 3; an engine error or
+/// a cycle image that is not bit exact is a model bug, exit code 4 (after the outputs are
+/// written).
 pub(crate) fn run(
     args: &SceneArgs,
     out: &Path,
@@ -57,7 +49,7 @@ pub(crate) fn run(
     let t0 = Instant::now();
     let mut reg = vv_fixed::DatapathRegistry::new();
     let setup = vv_pipeline::functional::Setup::new(&scene, &arch, &mut reg)?;
-    let cycle = cycle_model(&setup)?;
+    let cycle = vv_cycle::run(&setup).map_err(sim_failure)?;
     let cycle_s = t0.elapsed().as_secs_f64();
     cycle.image.write_png(&out.join("image.png"))?;
     write_cost_map(&out.join("cost.png"), &cycle.cost, w, h)?;
@@ -187,5 +179,6 @@ pub(crate) fn run(
         report.host.slowdown
     );
     println!("wrote        {}", out.display());
-    Ok(())
+    // Written and reported first, so the difference can be looked at (image.png vs fixed.png).
+    check_bit_exact(&cycle.image, &fixed.image)
 }

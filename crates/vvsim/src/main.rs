@@ -1,12 +1,13 @@
 //! The `vvsim` command line: argument parsing and dispatch. Each command lives in its own
 //! module (`cmd_*.rs`); `load.rs` reads the inputs, `io.rs` writes the outputs, `report.rs`
-//! is the run report. Every user error ends the process with exit code 2 and one line saying
-//! what and where.
+//! is the run report. Every failure ends the process with one line on stderr and an exit code
+//! (`failure.rs`): 2 bad input, 3 the simulated hardware deadlocked, 4 a model bug.
 
 mod cmd_check;
 mod cmd_compare;
 mod cmd_render;
 mod cmd_run;
+mod failure;
 mod io;
 mod load;
 mod report;
@@ -14,6 +15,8 @@ mod report;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+use failure::{fail, Fail};
 
 #[derive(Parser)]
 #[command(
@@ -142,27 +145,6 @@ enum Cmd {
         #[command(flatten)]
         golden: GoldenArgs,
     },
-}
-
-/// A user-facing failure: one line and an exit code (2: bad input; 3: the simulated
-/// hardware deadlocked).
-struct Fail {
-    msg: String,
-    code: u8,
-}
-
-/// A bad-input failure (exit code 2).
-fn fail(msg: String) -> Fail {
-    Fail { msg, code: 2 }
-}
-
-impl<E: std::fmt::Display> From<E> for Fail {
-    fn from(e: E) -> Self {
-        Fail {
-            msg: e.to_string(),
-            code: 2,
-        }
-    }
 }
 
 fn main() -> ExitCode {
