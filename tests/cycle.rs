@@ -21,6 +21,7 @@ struct Out {
     ticks: u64,
     /// Per unit: busy, stalled, starved, idle.
     units: Vec<[u64; 4]>,
+    names: Vec<String>,
 }
 
 fn cycle(s: &Scene, a: &ArchConfig) -> Out {
@@ -41,6 +42,7 @@ fn cycle(s: &Scene, a: &ArchConfig) -> Out {
                 [c.busy, c.stalled_output, c.starved_input, c.idle]
             })
             .collect(),
+        names: r.stats.units.iter().map(|u| u.name.clone()).collect(),
     }
 }
 
@@ -60,8 +62,18 @@ fn textured_cloud_costs_at_most_15_percent_more() {
     assert!(t.work.texture.cache_misses > 0);
 }
 
+/// Busy cycles of the units whose name ends with `unit`, summed over pipelines.
+fn busy(o: &Out, unit: &str) -> u64 {
+    o.names
+        .iter()
+        .zip(&o.units)
+        .filter(|(n, _)| n.ends_with(unit))
+        .map(|(_, u)| u[0])
+        .sum()
+}
+
 #[test]
-fn skips_move_cycles_the_right_way_and_keep_the_image() {
+fn skips_save_strictly_what_they_claim_and_keep_the_image() {
     let base = baseline();
     let fig = scene("figure4", 48);
     let fog = scene("fog", 48);
@@ -72,11 +84,28 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
         f(&mut a);
         a
     };
-    // Exact skips: the image does not change at all.
-    let off = cycle(&fig, &with(&|a| a.cycle.skips.setup_culling = false));
-    assert_eq!(off.image, on_fig.image);
-    assert!(off.cycles >= on_fig.cycles);
+    // Setup culling: on the off-screen scene the culled objects never reach the pipeline;
+    // off, the evaluator tests them at every level where its interval test cannot drop them.
+    let off_scene = scene("offscreen", 48);
+    let on = cycle(&off_scene, &base);
+    let off = cycle(&off_scene, &with(&|a| a.cycle.skips.setup_culling = false));
+    assert_eq!(off.image, on.image);
+    assert!(
+        on.work.setup_culled_objects >= 6,
+        "{}",
+        on.work.setup_culled_objects
+    );
+    assert_eq!(off.work.setup_culled_objects, 0);
+    assert!(off.cycles > on.cycles, "{} vs {}", off.cycles, on.cycles);
+    assert!(
+        off.work.nodes.quadric_bounds > on.work.nodes.quadric_bounds,
+        "evaluator work {} vs {}",
+        off.work.nodes.quadric_bounds,
+        on.work.nodes.quadric_bounds
+    );
     assert_eq!(on_fig.work.setup_culled_objects, 0);
+    // Bound-test culling: off, outside objects stay in the mask and are carried and tested
+    // again at every level.
     let off = cycle(&fig, &with(&|a| a.cycle.skips.bound_test_culling = false));
     assert_eq!(off.image, on_fig.image);
     assert!(
@@ -85,11 +114,20 @@ fn skips_move_cycles_the_right_way_and_keep_the_image() {
         off.cycles,
         on_fig.cycles
     );
+    assert!(off.work.nodes.quadric_bounds > on_fig.work.nodes.quadric_bounds);
+    assert!(off.work.nodes.coeff_updates > on_fig.work.nodes.coeff_updates);
+    // Texture bypass: off, hits and untextured segments take the texture pipeline.
     let off = cycle(&fig, &with(&|a| a.cycle.skips.texture_bypass = false));
     assert_eq!(off.image, on_fig.image);
-    assert!(off.cycles >= on_fig.cycles);
+    assert!(
+        busy(&off, "texture") > busy(&on_fig, "texture"),
+        "texture busy {} vs {}",
+        busy(&off, "texture"),
+        busy(&on_fig, "texture")
+    );
     assert_eq!(off.work.texture.bypassed, 0);
     assert!(on_fig.work.texture.bypassed > 0);
+    // Smart ticking: the same timing and statistics, far fewer ticks.
     let off = cycle(&fig, &with(&|a| a.cycle.skips.smart_ticking = false));
     assert_eq!(off.image, on_fig.image);
     assert_eq!(
@@ -149,7 +187,7 @@ fn more_hardware_is_faster() {
     );
     // More evaluator lanes shorten an evaluator-bound frame.
     let mut a = load("baseline");
-    a.cycle.units.evaluator_lanes = 1;
+    a.cycle.units.evaluator.lanes = 1;
     let one = cycle(&s, &a);
     assert!(one.cycles > base.cycles);
 }
@@ -195,7 +233,8 @@ fn run_reports_are_reproducible_and_complete() {
         "work",
         "skips",
         "fixed_point",
-        "bottleneck",
+        "bound",
+        "cycles_over_bound",
         "error",
         "bit_exact_vs_functional",
         "host",
@@ -210,6 +249,17 @@ fn run_reports_are_reproducible_and_complete() {
             .map(|k| u[k].as_u64().unwrap())
             .sum();
         assert_eq!(sum, cycles, "unit {name}");
+        for k in [
+            "items_in",
+            "items_out",
+            "work",
+            "work_unit",
+            "bound_cycles",
+            "stats",
+        ] {
+            assert!(u.get(k).is_some(), "unit {name} lacks {k}");
+        }
+        assert!(u["bound_cycles"].as_u64().unwrap() <= cycles, "unit {name}");
     }
     for k in [
         "nodes_visited",
@@ -240,7 +290,7 @@ fn run_reports_are_reproducible_and_complete() {
     }
     // The resolved configuration is a loadable architecture again.
     let cfg = std::fs::read_to_string(a.join("config.ron")).unwrap();
-    assert!(cfg.contains("cycle") && cfg.contains("evaluator_lanes"));
+    assert!(cfg.contains("cycle") && cfg.contains("evaluator:") && cfg.contains("lanes: 4"));
 }
 
 #[test]
@@ -249,14 +299,19 @@ fn bad_arch_files_exit_2_and_deadlocks_exit_3() {
     let d = tmpdir("arch");
     for (from, to, field) in [
         (
-            "subdivision_to_evaluator: (capacity: 8",
+            "subdivision_to_evaluator: (capacity: 1024",
             "subdivision_to_evaluator: (capacity: 0",
             "cycle.links.subdivision_to_evaluator.capacity",
         ),
         (
-            "evaluator_lanes: 4",
-            "evaluator_lanes: 0",
-            "cycle.units.evaluator_lanes",
+            "evaluator: (lanes: 4",
+            "evaluator: (lanes: 0",
+            "cycle.units.evaluator.lanes",
+        ),
+        (
+            "accumulator: (latency: 4",
+            "accumulator: (latency: 4, turbo: 1",
+            "turbo",
         ),
         ("pipelines: 1", "pipelines: 1, turbo: true", "turbo"),
         ("tile_size: 16", "tile_size: 12", "cycle.tile_size"),
@@ -311,12 +366,12 @@ fn setup_and_resolve_take_their_cycles() {
     let base = baseline();
     let r = cycle(&s, &base);
     let mut a = base.clone();
-    a.cycle.units.resolve_pixels_per_cycle = 1;
+    a.cycle.units.accumulator.resolve_pixels_per_cycle = 1;
     let slow = cycle(&s, &a);
     // 1024 pixels at 1 per cycle instead of 4 per cycle: 768 more cycles at the frame's end.
     assert_eq!(slow.cycles, r.cycles + 1024 - 256);
     let mut a = base.clone();
-    a.cycle.units.setup_cycles_per_object = 116;
+    a.cycle.units.setup.transform_cycles_per_object = 116;
     let slow = cycle(&s, &a);
     assert_eq!(
         slow.cycles,
@@ -334,9 +389,9 @@ fn statistics_move_when_they_should() {
     assert_eq!(on.work.memory_lines, on.work.texture.cache_misses);
     // A tiny texel cache misses more, and waiting on memory costs cycles.
     let mut a = base.clone();
-    a.cycle.units.texel_cache.lines = 4;
-    a.cycle.units.texel_cache.ways = 1;
-    a.cycle.memory.latency = 400;
+    a.cycle.units.texture.cache_lines = 4;
+    a.cycle.units.texture.cache_ways = 1;
+    a.cycle.units.memory.latency = 400;
     let small = cycle(&fig, &a);
     assert!(small.work.texture.cache_misses > 2 * on.work.texture.cache_misses);
     assert!(

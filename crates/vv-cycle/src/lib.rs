@@ -8,6 +8,11 @@
 //! Pipelines own interleaved screen tiles and each walks the node tree from the root,
 //! skipping subtrees without a tile of its own, so each pixel is produced by exactly one
 //! pipeline, in the functional model's order.
+//!
+//! Wiring has three phases: the links of each pipeline ([`PipeLinks`]), the units of each
+//! pipeline, the shared memory. Every unit declares its own ports, statistics and bound
+//! ([`units::HwUnit`]); `add_unit` takes the ports from the unit and `collect` folds over
+//! every unit the same way.
 
 pub mod cache;
 pub mod msg;
@@ -16,29 +21,31 @@ pub mod units;
 
 use msg::Msg;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use units::accumulator::Accumulator;
 use units::evaluator::Evaluator;
 use units::memory::Memory;
 use units::setup::SetupUnit;
 use units::shader::Shader;
-use units::subdivision::{self, Subdivision};
+use units::subdivision::{self, Share, Subdivision};
 use units::texture::{TextureStats, TextureUnit};
-use vv_fixed::NoCount;
+use units::{Bound, HwUnit, Ports};
+use vv_fixed::{DatapathRegistry, DatapathReport};
 use vv_pipeline::functional::Setup;
 use vv_pipeline::timing::LinkConfig;
 use vv_ref::Counters;
 use vv_scene::Frame;
 use vv_sim::{
-    Engine, EngineConfig, EngineStats, FifoId, FifoSpec, SimError, TickMode, Unit, UnitId,
+    Engine, EngineConfig, EngineStats, FifoId, FifoSpec, SimError, StatDesc, TickMode, Unit,
 };
 
 /// Work counted by the cycle model, summed over pipelines.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Work {
     /// Node visits, tests and segment counts with the functional model's meanings, counted
-    /// where the hardware does the work (setup, evaluators, subdivision stages,
-    /// accumulators). They exceed the functional model's where the hardware does more: nodes
-    /// tested ahead and then culled, nodes above tile size walked by several pipelines.
+    /// where the hardware does the work (evaluators, subdivision stages, accumulators). They
+    /// exceed the functional model's where the hardware does more: nodes tested ahead and
+    /// then culled, nodes above tile size walked by several pipelines.
     #[serde(flatten)]
     pub nodes: Counters,
     /// Nodes the subdivision stages culled because their test left no object.
@@ -50,7 +57,7 @@ pub struct Work {
     pub order_violations: u64,
     /// Nodes the evaluator tested ahead that the done-mask then culled.
     pub tested_then_culled: u64,
-    /// Objects dropped by the setup unit's root test.
+    /// Objects dropped by the setup unit's view-volume test.
     pub setup_culled_objects: u64,
     #[serde(flatten)]
     pub texture: TextureStats,
@@ -60,12 +67,25 @@ pub struct Work {
     pub shaded_hits: u64,
 }
 
+/// One unit's declared statistics, work and bound, read after the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct UnitResult {
+    pub bound: Bound,
+    /// Its declared statistics by name.
+    pub stats: BTreeMap<&'static str, u64>,
+}
+
 /// What a cycle-model run produced.
 pub struct CycleRun {
     pub image: Frame,
     pub cycles: u64,
     pub stats: EngineStats,
     pub work: Work,
+    /// Per unit (by engine name): its work, bound and statistics.
+    pub units: BTreeMap<String, UnitResult>,
+    /// The fixed-point events of this run, counted by the cycle model's own units (plus
+    /// the host setup's).
+    pub fixed_point: BTreeMap<String, DatapathReport>,
     /// Node visits at pixel level per pixel (row-major), the cost map.
     pub cost: Vec<u32>,
 }
@@ -82,65 +102,128 @@ pub enum Hw<'s, 'a> {
     Memory(Memory),
 }
 
+/// Calls `$f` on the unit inside whatever variant `$hw` is.
+macro_rules! each {
+    ($hw:expr, $u:ident => $f:expr) => {
+        match $hw {
+            Hw::Setup($u) => $f,
+            Hw::Subdivision($u) => $f,
+            Hw::Evaluator($u) => $f,
+            Hw::Texture($u) => $f,
+            Hw::Shader($u) => $f,
+            Hw::Accumulator($u) => $f,
+            Hw::Memory($u) => $f,
+        }
+    };
+}
+
 impl Unit<Msg> for Hw<'_, '_> {
     fn tick(&mut self, ctx: &mut vv_sim::Ctx<'_, Msg>) -> vv_sim::Tick {
-        match self {
-            Hw::Setup(u) => u.tick(ctx),
-            Hw::Subdivision(u) => u.tick(ctx),
-            Hw::Evaluator(u) => u.tick(ctx),
-            Hw::Texture(u) => u.tick(ctx),
-            Hw::Shader(u) => u.tick(ctx),
-            Hw::Accumulator(u) => u.tick(ctx),
-            Hw::Memory(u) => u.tick(ctx),
-        }
+        each!(self, u => u.tick(ctx))
     }
 
     fn has_work(&self) -> bool {
-        match self {
-            Hw::Setup(u) => u.has_work(),
-            Hw::Subdivision(u) => u.has_work(),
-            Hw::Evaluator(u) => u.has_work(),
-            Hw::Texture(u) => u.has_work(),
-            Hw::Shader(u) => u.has_work(),
-            Hw::Accumulator(u) => u.has_work(),
-            Hw::Memory(u) => u.has_work(),
-        }
+        each!(self, u => u.has_work())
     }
 
     fn describe(&self) -> String {
-        match self {
-            Hw::Setup(u) => u.describe(),
-            Hw::Subdivision(u) => u.describe(),
-            Hw::Evaluator(u) => u.describe(),
-            Hw::Texture(u) => u.describe(),
-            Hw::Shader(u) => u.describe(),
-            Hw::Accumulator(u) => u.describe(),
-            Hw::Memory(u) => u.describe(),
-        }
+        each!(self, u => u.describe())
     }
 }
+
+/// The declared parts of whichever unit this is.
+fn declared<U: HwUnit>(u: &U) -> (&'static [StatDesc], Vec<u64>, Bound) {
+    (U::STATS, u.stat_values(), u.bound())
+}
+
+impl Hw<'_, '_> {
+    fn ports(&self) -> Ports {
+        each!(self, u => u.ports())
+    }
+
+    fn declared(&self) -> (&'static [StatDesc], Vec<u64>, Bound) {
+        each!(self, u => declared(u))
+    }
+
+    fn counters(&self) -> Option<&Counters> {
+        each!(self, u => u.counters())
+    }
+
+    fn registry(&self) -> Option<&DatapathRegistry> {
+        each!(self, u => u.registry())
+    }
+}
+
+/// Every unit type's declared statistics, by unit kind (for docs/REPORTS.md).
+pub const DECLARED_STATS: [(&str, &[StatDesc]); 7] = [
+    ("setup", SetupUnit::STATS),
+    ("subdivision", Subdivision::STATS),
+    ("evaluator", Evaluator::STATS),
+    ("texture", TextureUnit::STATS),
+    ("shader", Shader::STATS),
+    ("accumulator", Accumulator::STATS),
+    ("memory", Memory::STATS),
+];
 
 fn link(e: &mut Engine<Msg, Hw<'_, '_>>, name: String, l: LinkConfig) -> Result<FifoId, SimError> {
     e.add_fifo(FifoSpec::new(name, l.capacity, l.latency, l.width))
         .map_err(SimError::from)
 }
 
-struct Ids {
-    setup: UnitId,
-    subdivision: Vec<UnitId>,
-    evaluator: Vec<UnitId>,
-    texture: Vec<UnitId>,
-    shader: Vec<UnitId>,
-    accumulator: Vec<UnitId>,
-    memory: UnitId,
+fn add<'s, 'a>(
+    e: &mut Engine<Msg, Hw<'s, 'a>>,
+    name: impl Into<String>,
+    hw: Hw<'s, 'a>,
+) -> Result<vv_sim::UnitId, SimError> {
+    let p = hw.ports();
+    e.add_unit(name, hw, &p.inputs, &p.outputs)
+        .map_err(SimError::from)
+}
+
+/// The links of one pipeline.
+struct PipeLinks {
+    from_setup: FifoId,
+    to_eval: FifoId,
+    from_eval: FifoId,
+    to_tex: FifoId,
+    to_shader: FifoId,
+    to_acc: FifoId,
+    done: FifoId,
+    mem_req: FifoId,
+    mem_resp: FifoId,
+}
+
+impl PipeLinks {
+    fn new(e: &mut Engine<Msg, Hw<'_, '_>>, i: u32, setup: &Setup<'_>) -> Result<Self, SimError> {
+        let l = setup.arch.cycle.links;
+        let f = |n: &str| format!("p{i}.{n}");
+        Ok(PipeLinks {
+            from_setup: link(e, f("setup->subdivision"), l.setup_to_subdivision)?,
+            to_eval: link(e, f("subdivision->evaluator"), l.subdivision_to_evaluator)?,
+            from_eval: link(e, f("evaluator->subdivision"), l.evaluator_to_subdivision)?,
+            to_tex: link(e, f("subdivision->texture"), l.subdivision_to_texture)?,
+            to_shader: link(e, f("texture->shader"), l.texture_to_shader)?,
+            to_acc: link(e, f("shader->accumulator"), l.shader_to_accumulator)?,
+            done: link(e, f("accumulator->subdivision(done)"), l.done_feedback)?,
+            mem_req: link(e, f("texture->memory"), l.memory_request)?,
+            mem_resp: link(e, f("memory->texture"), l.memory_response)?,
+        })
+    }
+}
+
+/// Pixels of the frame that pipeline `share.index` owns.
+fn own_pixels(share: Share, setup: &Setup<'_>) -> u64 {
+    let (w, h) = (setup.width, setup.height);
+    (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| subdivision::owns(share, x, y, 1, w, h))
+        .count() as u64
 }
 
 /// Runs the cycle model for the frame prepared in `setup` (its arch's `cycle` section).
 pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
     let cfg = setup.arch.cycle;
     let u = cfg.units;
-    let l = cfg.links;
-    let p = cfg.pipelines;
     let mut e: Engine<Msg, Hw<'_, '_>> = Engine::new(EngineConfig {
         mode: if cfg.skips.smart_ticking {
             TickMode::Smart
@@ -150,235 +233,156 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
         watchdog_cycles: cfg.watchdog_cycles,
         sample_every: None,
     });
-    let mut to_sub = Vec::new();
-    let mut mem_req = Vec::new();
-    let mut mem_resp = Vec::new();
-    let mut per_pipe = Vec::new();
-    for i in 0..p {
-        let f = |n: &str| format!("p{i}.{n}");
-        let s_in = link(&mut e, f("setup->subdivision"), l.setup_to_subdivision)?;
-        let to_eval = link(
-            &mut e,
-            f("subdivision->evaluator"),
-            l.subdivision_to_evaluator,
-        )?;
-        let from_eval = link(
-            &mut e,
-            f("evaluator->subdivision"),
-            l.evaluator_to_subdivision,
-        )?;
-        let to_tex = link(&mut e, f("subdivision->texture"), l.subdivision_to_texture)?;
-        let to_shader = link(&mut e, f("texture->shader"), l.texture_to_shader)?;
-        let to_acc = link(&mut e, f("shader->accumulator"), l.shader_to_accumulator)?;
-        let done = link(&mut e, f("accumulator->subdivision(done)"), l.done_feedback)?;
-        let req = link(&mut e, f("texture->memory"), l.memory_request)?;
-        // The response link carries the memory latency; it holds every line in flight.
-        let resp_cap = cfg
-            .memory
-            .latency
-            .saturating_mul(cfg.memory.lines_per_cycle)
-            .saturating_add(u.texture_outstanding_misses)
-            .min(1 << 20);
-        let resp = link(
-            &mut e,
-            f("memory->texture"),
-            LinkConfig {
-                capacity: resp_cap,
-                latency: cfg.memory.latency,
-                width: cfg.memory.lines_per_cycle,
-            },
-        )?;
-        to_sub.push(s_in);
-        mem_req.push(req);
-        mem_resp.push(resp);
-        per_pipe.push((
-            s_in, to_eval, from_eval, to_tex, to_shader, to_acc, done, req, resp,
-        ));
-    }
-    let mut ids = Ids {
-        setup: e.add_unit(
-            "setup",
-            Hw::Setup(SetupUnit::new(
-                setup,
-                to_sub.clone(),
-                cfg.skips.setup_culling,
-                u.setup_cycles_per_object,
-            )),
-            &[],
-            &to_sub,
-        )?,
-        subdivision: Vec::new(),
-        evaluator: Vec::new(),
-        texture: Vec::new(),
-        shader: Vec::new(),
-        accumulator: Vec::new(),
-        memory: UnitId(0),
-    };
-    for (i, &(s_in, to_eval, from_eval, to_tex, to_shader, to_acc, done, req, resp)) in
-        per_pipe.iter().enumerate()
-    {
-        let i32 = i as u32;
-        let name = |n: &str| format!("p{i}.{n}");
-        let own = (0..setup.height)
-            .flat_map(|y| (0..setup.width).map(move |x| (x, y)))
-            .filter(|&(x, y)| {
-                subdivision::owns(i32, p, cfg.tile_size, x, y, 1, setup.width, setup.height)
-            })
-            .count() as u64;
-        ids.subdivision.push(e.add_unit(
-            name("subdivision"),
-            Hw::Subdivision(Box::new(Subdivision::new(
-                setup,
-                subdivision::Links {
-                    from_setup: s_in,
-                    to_evaluator: to_eval,
-                    from_evaluator: from_eval,
-                    to_texture: to_tex,
-                    done,
-                },
-                subdivision::Params {
-                    index: i32,
-                    count: p,
-                    tile: cfg.tile_size,
-                    stack_capacity: u.subdivision_stack,
-                    max_outstanding: u.subdivision_outstanding,
-                    issue_width: u.subdivision_issue_width,
-                    nodes_per_cycle: u.subdivision_nodes_per_cycle,
-                    bound_test_culling: cfg.skips.bound_test_culling,
-                },
-            ))),
-            &[s_in, from_eval, done],
-            &[to_eval, to_tex],
-        )?);
-        ids.evaluator.push(e.add_unit(
-            name("evaluator"),
-            Hw::Evaluator(Evaluator::new(
-                setup,
-                to_eval,
-                from_eval,
-                u.evaluator_lanes,
-                u.evaluator_latency,
-            )),
-            &[to_eval],
-            &[from_eval],
-        )?);
-        ids.texture.push(e.add_unit(
-            name("texture"),
-            Hw::Texture(Box::new(TextureUnit::new(
-                setup,
-                to_tex,
-                to_shader,
-                req,
-                resp,
-                u.texture_latency,
-                u.texture_outstanding_misses,
-                &u.texel_cache,
-                cfg.skips.texture_bypass,
-            ))),
-            &[to_tex, resp],
-            &[to_shader, req],
-        )?);
-        ids.shader.push(e.add_unit(
-            name("shader"),
-            Hw::Shader(Shader::new(setup, to_shader, to_acc, u.shader_latency)),
-            &[to_shader],
-            &[to_acc],
-        )?);
-        ids.accumulator.push(e.add_unit(
-            name("accumulator"),
-            Hw::Accumulator(Box::new(Accumulator::new(
-                setup,
-                to_acc,
-                done,
-                u.resolve_pixels_per_cycle,
-                own,
-            ))),
-            &[to_acc],
-            &[done],
-        )?);
-    }
-    ids.memory = e.add_unit(
-        "memory",
-        Hw::Memory(Memory::new(
-            mem_req.clone(),
-            mem_resp.clone(),
-            cfg.memory.lines_per_cycle,
-        )),
-        &mem_req,
-        &mem_resp,
+    // Phase 1: links.
+    let pipes = (0..cfg.pipelines)
+        .map(|i| PipeLinks::new(&mut e, i, setup))
+        .collect::<Result<Vec<_>, _>>()?;
+    // Phase 2: units.
+    let roots = pipes.iter().map(|p| p.from_setup).collect();
+    add(
+        &mut e,
+        "setup",
+        Hw::Setup(SetupUnit::new(setup, roots, u.setup)),
     )?;
+    for (i, l) in pipes.iter().enumerate() {
+        let name = |n: &str| format!("p{i}.{n}");
+        let share = Share {
+            index: i as u32,
+            count: cfg.pipelines,
+            tile: cfg.tile_size,
+        };
+        let links = subdivision::Links {
+            from_setup: l.from_setup,
+            to_evaluator: l.to_eval,
+            from_evaluator: l.from_eval,
+            to_texture: l.to_tex,
+            done: l.done,
+        };
+        let sub = Subdivision::new(
+            setup,
+            links,
+            share,
+            u.subdivision,
+            cfg.skips.bound_test_culling,
+        );
+        add(&mut e, name("subdivision"), Hw::Subdivision(Box::new(sub)))?;
+        let ev = Evaluator::new(setup, l.to_eval, l.from_eval, u.evaluator);
+        add(&mut e, name("evaluator"), Hw::Evaluator(ev))?;
+        let tex = TextureUnit::new(
+            setup,
+            l.to_tex,
+            l.to_shader,
+            (l.mem_req, l.mem_resp),
+            u.texture,
+            cfg.skips.texture_bypass,
+        );
+        add(&mut e, name("texture"), Hw::Texture(Box::new(tex)))?;
+        let sh = Shader::new(setup, l.to_shader, l.to_acc, u.shader);
+        add(&mut e, name("shader"), Hw::Shader(sh))?;
+        let own = own_pixels(share, setup);
+        let acc = Accumulator::new(setup, l.to_acc, l.done, u.accumulator, own);
+        add(&mut e, name("accumulator"), Hw::Accumulator(Box::new(acc)))?;
+    }
+    // Phase 3: the shared memory.
+    let line_bytes = u.texture.cache_line_texels * u.texture.texel_bytes;
+    let mem = Memory::new(
+        pipes.iter().map(|p| p.mem_req).collect(),
+        pipes.iter().map(|p| p.mem_resp).collect(),
+        u.memory,
+        line_bytes,
+    );
+    add(&mut e, "memory", Hw::Memory(mem))?;
     let cycles = e.run()?;
-    collect(setup, e, &ids, cycles)
+    Ok(collect(setup, e, cycles))
 }
 
-/// Reads results out of the finished engine: counters summed over pipelines, each
-/// pipeline's own pixels resolved into the frame.
-fn collect(
-    setup: &Setup<'_>,
-    e: Engine<Msg, Hw<'_, '_>>,
-    ids: &Ids,
-    cycles: u64,
-) -> Result<CycleRun, SimError> {
+/// Reads results out of the finished engine: one fold over every unit (counters, declared
+/// statistics, bounds, fixed-point events), each pipeline's own pixels resolved into the
+/// frame.
+fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleRun {
     let stats = e.stats();
-    let p = setup.arch.cycle.pipelines;
-    let tile = setup.arch.cycle.tile_size;
+    let cfg = setup.arch.cycle;
     let mut work = Work::default();
     let mut image = Frame::new(setup.width, setup.height);
     let mut cost = vec![0u32; setup.pixels()];
-    for id in std::iter::once(ids.setup)
-        .chain(ids.subdivision.iter().copied())
-        .chain(ids.evaluator.iter().copied())
-        .chain(ids.texture.iter().copied())
-        .chain(ids.shader.iter().copied())
-        .chain(std::iter::once(ids.memory))
-    {
-        match e.unit(id) {
-            Some(Hw::Setup(u)) => {
-                work.nodes += &u.counters;
-                work.setup_culled_objects += u.culled_objects;
-            }
-            Some(Hw::Subdivision(u)) => {
-                work.nodes += &u.counters;
+    let mut reg = setup.registry.clone();
+    let mut units = BTreeMap::new();
+    for (hw, st) in e.units().iter().zip(&stats.units) {
+        if let Some(c) = hw.counters() {
+            work.nodes += c;
+        }
+        if let Some(r) = hw.registry() {
+            reg.merge(r)
+                .expect("every unit's registry is a clone of the setup's");
+        }
+        let (descs, values, bound) = hw.declared();
+        units.insert(
+            st.name.clone(),
+            UnitResult {
+                bound,
+                stats: descs.iter().map(|d| d.name).zip(values).collect(),
+            },
+        );
+        match hw {
+            Hw::Setup(u) => work.setup_culled_objects += u.culled_objects,
+            Hw::Subdivision(u) => {
                 work.tested_then_culled += u.tested_then_culled;
                 work.culled_empty += u.culled_empty;
                 for (c, v) in cost.iter_mut().zip(&u.cost) {
                     *c += v;
                 }
             }
-            Some(Hw::Evaluator(u)) => work.nodes += &u.counters,
-            Some(Hw::Texture(u)) => {
-                let t = &u.stats;
-                work.texture.texels_fetched += t.texels_fetched;
-                work.texture.cache_hits += t.cache_hits;
-                work.texture.cache_misses += t.cache_misses;
-                work.texture.bypassed += t.bypassed;
-                work.texture.textured += t.textured;
+            Hw::Texture(u) => {
+                let (w, t) = (&mut work.texture, &u.stats);
+                w.texels_fetched += t.texels_fetched;
+                w.cache_hits += t.cache_hits;
+                w.cache_misses += t.cache_misses;
+                w.merged_misses += t.merged_misses;
+                w.bypassed += t.bypassed;
+                w.textured += t.textured;
             }
-            Some(Hw::Shader(u)) => work.shaded_hits += u.shaded,
-            Some(Hw::Memory(u)) => work.memory_lines += u.served,
-            _ => {}
+            Hw::Shader(u) => work.shaded_hits += u.shaded,
+            Hw::Memory(u) => work.memory_lines += u.served,
+            Hw::Accumulator(a) => {
+                work.dropped_in_flight += a.dropped_in_flight;
+                work.order_violations += a.order_violations;
+            }
+            Hw::Evaluator(_) => {}
         }
     }
-    for (i, &id) in ids.accumulator.iter().enumerate() {
-        if let Some(Hw::Accumulator(a)) = e.unit(id) {
-            work.nodes += &a.counters;
-            work.dropped_in_flight += a.dropped_in_flight;
-            work.order_violations += a.order_violations;
-            for y in 0..setup.height {
-                for x in 0..setup.width {
-                    if subdivision::owns(i as u32, p, tile, x, y, 1, setup.width, setup.height) {
-                        let k = (y * setup.width + x) as usize;
-                        image.rgb[k] = setup.resolve(&a.pixels[k], &mut NoCount);
-                    }
-                }
-            }
+    // Each pipeline's accumulator resolves its own pixels.
+    let accs: Vec<&Accumulator> = e
+        .units()
+        .iter()
+        .filter_map(|h| match h {
+            Hw::Accumulator(a) => Some(&**a),
+            _ => None,
+        })
+        .collect();
+    for y in 0..setup.height {
+        for x in 0..setup.width {
+            let k = (y * setup.width + x) as usize;
+            let i = (0..cfg.pipelines)
+                .find(|&i| {
+                    let share = Share {
+                        index: i,
+                        count: cfg.pipelines,
+                        tile: cfg.tile_size,
+                    };
+                    subdivision::owns(share, x, y, 1, setup.width, setup.height)
+                })
+                .unwrap_or(0);
+            // The accumulators' resolve, counted with the run's events.
+            image.rgb[k] = setup.resolve(&accs[i as usize].pixels[k], &mut reg);
         }
     }
-    Ok(CycleRun {
+    CycleRun {
         image,
         cycles,
         stats,
         work,
+        units,
+        fixed_point: reg.report(),
         cost,
-    })
+    }
 }

@@ -1,7 +1,8 @@
-//! What travels on the links. One enum for the whole model so that one engine hosts every
-//! unit; big payloads are boxed so a link slot stays small.
+//! What travels on the links, and how many words each item takes (links and the node stack
+//! are sized in words: `docs/ARCHITECTURES.md`, "Words"). One enum for the whole model so
+//! that one engine hosts every unit; big payloads are boxed so a link slot stays small.
 
-use vv_pipeline::functional::{Leaf, Medium, Node, Tested};
+use vv_pipeline::functional::{Leaf, Medium, Node};
 
 /// A leaf item on its way to the accumulator: the leaf, then what the texture unit and the
 /// shader added to it.
@@ -12,19 +13,43 @@ pub struct Work {
     pub medium: Option<Medium>,
     /// The hit's colour words (shader).
     pub colour: [i128; 3],
+    /// Whether the shader has added `colour`.
+    pub shaded: bool,
+}
+
+impl Work {
+    pub fn new(leaf: Leaf) -> Box<Work> {
+        Box::new(Work {
+            leaf,
+            medium: None,
+            colour: [0; 3],
+            shaded: false,
+        })
+    }
+}
+
+/// Words of a leaf item: pixel, depth pair and object mask (4) for a segment, pixel, depth
+/// and object (3) for a hit, plus the medium (length, σ, colour: 5) or the shaded colour (3)
+/// once the texture unit or shader has added it.
+pub fn work_words(w: &Work) -> u32 {
+    let base = match w.leaf {
+        Leaf::Segment { .. } => 4,
+        Leaf::Hit { .. } => 3,
+    };
+    base + if w.medium.is_some() { 5 } else { 0 } + if w.shaded { 3 } else { 0 }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Msg {
-    /// Setup → subdivision: the root node, already tested when setup culling is on.
-    Root(Box<Node>, Option<Tested>),
+    /// Setup → subdivision: the root node (objects culled at setup left out).
+    Root(Box<Node>),
     /// Subdivision → evaluator: a node to test, tagged with its stack slot.
     Test { slot: u64, node: Box<Node> },
     /// Evaluator → subdivision: the tested node and its classes.
     Tested {
         slot: u64,
         node: Box<Node>,
-        result: Tested,
+        result: vv_pipeline::functional::Tested,
     },
     /// Subdivision → texture → shader → accumulator.
     Work(Box<Work>),
@@ -32,8 +57,22 @@ pub enum Msg {
     EndOfFrame,
     /// Accumulator → subdivision: pixel (x, y) is done.
     Done { x: u32, y: u32 },
-    /// Texture unit → memory: fetch `line` for the item with sequence number `seq`.
-    LineRequest { seq: u64, line: u64 },
-    /// Memory → texture unit.
-    LineResponse { seq: u64 },
+    /// Texture unit → memory: fetch `line`.
+    LineRequest { line: u64 },
+    /// Memory → texture unit: `line` is filled.
+    LineResponse { line: u64 },
+}
+
+impl Msg {
+    /// Words this item takes on a link.
+    pub fn words(&self) -> u32 {
+        match self {
+            Msg::Root(n) | Msg::Test { node: n, .. } | Msg::Tested { node: n, .. } => n.words(),
+            Msg::Work(w) => work_words(w),
+            Msg::EndOfFrame | Msg::Done { .. } | Msg::LineRequest { .. } => 1,
+            // The fill's data moves on the memory's bus (its bytes per cycle); the link
+            // carries the tag.
+            Msg::LineResponse { .. } => 1,
+        }
+    }
 }

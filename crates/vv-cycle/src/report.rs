@@ -1,42 +1,62 @@
-//! The cycle model's part of `report.json`: cycles and rates, per-unit and per-link
-//! statistics, work, what each skip saved, and the bottleneck. Every field is defined with
-//! its unit in `docs/REPORTS.md`.
+//! The cycle model's part of `report.json`: cycles and rates, per-unit occupancy, handshakes,
+//! work and bound, per-link statistics, work, what each skip saved, the bound and the
+//! bottleneck. Every field is defined with its unit in `docs/REPORTS.md`.
 
 use crate::{CycleRun, Work};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use vv_pipeline::functional::FixedPointSummary;
 use vv_pipeline::timing::CycleConfig;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct UnitReport {
-    /// Cycles the unit made progress.
+    /// Cycles the unit's datapath held work (an operation issued or in flight).
     pub busy: u64,
-    /// Cycles it could not send (downstream full).
+    /// Cycles a finished item had no room downstream and nothing was in flight.
     pub stalled: u64,
-    /// Cycles it had nothing to work on.
+    /// Cycles with nothing to do and nothing in flight, waiting for input.
     pub starved: u64,
-    /// Cycles it waited for a timer (a latency, a memory response) or had finished.
+    /// Cycles after the unit was done for the frame.
     pub idle: u64,
-    /// busy / cycles.
+    /// busy / cycles (occupancy).
     pub utilization: f64,
+    /// Items popped from its inputs and pushed on its outputs (handshakes).
+    pub items_in: u64,
+    pub items_out: u64,
+    /// Operations performed, in `work_unit`.
+    pub work: u64,
+    pub work_unit: &'static str,
+    /// Cycles `work` needs at the unit's peak rate (docs/ARCHITECTURES.md).
+    pub bound_cycles: u64,
+    /// Its declared statistics.
+    pub stats: BTreeMap<&'static str, u64>,
     /// tick calls executed (smart ticking skips sleeping units).
     pub ticks: u64,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct FifoReport {
+    /// Words.
     pub capacity: u32,
     pub latency: u32,
+    /// Words per cycle.
     pub width: u32,
     pub pushes: u64,
+    /// Words pushed.
+    pub words: u64,
     pub refused: u64,
+    /// Words.
     pub max_occupancy: u32,
     pub mean_occupancy: f64,
 }
 
+/// The unit whose work-derived bound is highest.
 #[derive(Debug, Clone, Serialize)]
 pub struct Bottleneck {
     pub unit: String,
+    pub bound_cycles: u64,
+    pub work_unit: &'static str,
+    /// Its occupancy (busy / cycles).
     pub utilization: f64,
 }
 
@@ -55,11 +75,15 @@ pub struct CycleReport {
     /// Frames per second at `clock_mhz`.
     pub fps: f64,
     pub pipelines: u32,
+    /// The largest bound over the units (cycles), and cycles ÷ that bound.
+    pub bound: Bottleneck,
+    pub cycles_over_bound: f64,
     pub units: BTreeMap<String, UnitReport>,
     pub fifos: BTreeMap<String, FifoReport>,
     pub work: Work,
     pub skips: BTreeMap<&'static str, Skip>,
-    pub bottleneck: Bottleneck,
+    /// Fixed-point events counted by the cycle model's own units in this run.
+    pub fixed_point: FixedPointSummary,
     /// Unit ticks executed, and what ticking every unit every cycle would have executed.
     pub unit_ticks: u64,
     pub naive_unit_ticks: u64,
@@ -78,6 +102,7 @@ impl CycleReport {
             .units
             .iter()
             .map(|u| {
+                let r = &run.units[&u.name];
                 (
                     u.name.clone(),
                     UnitReport {
@@ -86,6 +111,12 @@ impl CycleReport {
                         starved: u.cycles.starved_input,
                         idle: u.cycles.idle,
                         utilization: u.cycles.busy as f64 / cycles as f64,
+                        items_in: u.items_in,
+                        items_out: u.items_out,
+                        work: r.bound.work,
+                        work_unit: r.bound.unit,
+                        bound_cycles: r.bound.bound_cycles,
+                        stats: r.stats.clone(),
                         ticks: u.ticks,
                     },
                 )
@@ -102,6 +133,7 @@ impl CycleReport {
                         latency: f.latency,
                         width: f.width,
                         pushes: f.pushes,
+                        words: f.words,
                         refused: f.refused_pushes,
                         max_occupancy: f.max_occupancy,
                         mean_occupancy: f.mean_occupancy,
@@ -109,21 +141,26 @@ impl CycleReport {
                 )
             })
             .collect();
-        // The unit that bounds throughput: the busiest one (ties: first by name).
-        let bottleneck = units
+        // The unit that bounds throughput: the highest work-derived bound (ties: first by
+        // name), with its occupancy beside it.
+        let bound = units
             .iter()
-            .fold(None::<(&String, f64)>, |best, (n, u)| match best {
-                Some((_, b)) if b >= u.utilization => best,
-                _ => Some((n, u.utilization)),
+            .fold(None::<(&String, &UnitReport)>, |best, (n, u)| match best {
+                Some((_, b)) if b.bound_cycles >= u.bound_cycles => best,
+                _ => Some((n, u)),
             })
             .map_or(
                 Bottleneck {
                     unit: String::new(),
+                    bound_cycles: 0,
+                    work_unit: "",
                     utilization: 0.0,
                 },
                 |(n, u)| Bottleneck {
                     unit: n.clone(),
-                    utilization: u,
+                    bound_cycles: u.bound_cycles,
+                    work_unit: u.work_unit,
+                    utilization: u.utilization,
                 },
             );
         let w = &run.work;
@@ -137,24 +174,17 @@ impl CycleReport {
             "setup_culling",
             skip(
                 cfg.skips.setup_culling,
-                &[
-                    ("objects_culled", w.setup_culled_objects),
-                    (
-                        "root_tests_saved",
-                        if cfg.skips.setup_culling {
-                            (cfg.pipelines as u64).saturating_sub(1)
-                        } else {
-                            0
-                        },
-                    ),
-                ],
+                &[("objects_culled", w.setup_culled_objects)],
             ),
         );
         skips.insert(
             "bound_test_culling",
             skip(
                 cfg.skips.bound_test_culling,
-                &[("nodes_culled", w.culled_empty)],
+                &[
+                    ("nodes_culled", w.culled_empty),
+                    ("objects_dropped", w.nodes.objects_dropped),
+                ],
             ),
         );
         skips.insert(
@@ -168,7 +198,10 @@ impl CycleReport {
             "early_termination",
             skip(
                 early_termination,
-                &[("pixels_terminated", w.nodes.early_terminated_pixels)],
+                &[
+                    ("pixels_terminated", w.nodes.early_terminated_pixels),
+                    ("nodes_culled_by_done", w.nodes.culled_by_done),
+                ],
             ),
         );
         skips.insert(
@@ -190,13 +223,43 @@ impl CycleReport {
             clock_mhz: cfg.clock_mhz,
             fps: cfg.clock_mhz * 1e6 / cycles as f64,
             pipelines: cfg.pipelines,
+            cycles_over_bound: run.cycles as f64 / bound.bound_cycles.max(1) as f64,
+            bound,
             units,
             fifos,
             work: run.work.clone(),
             skips,
-            bottleneck,
+            fixed_point: FixedPointSummary::of(&run.fixed_point),
             unit_ticks: s.unit_ticks,
             naive_unit_ticks: naive,
         }
+    }
+
+    /// The per-unit table of report.md: occupancy, handshakes, work, bound.
+    pub fn markdown_units(&self) -> String {
+        let mut s = String::from(
+            "| unit | busy | stalled | starved | idle | occupancy | items in / out | work | bound cycles | cycles ÷ bound |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for (n, u) in &self.units {
+            s += &format!(
+                "| {n} | {} | {} | {} | {} | {:.1}% | {} / {} | {} {} | {} | {} |\n",
+                u.busy,
+                u.stalled,
+                u.starved,
+                u.idle,
+                u.utilization * 100.0,
+                u.items_in,
+                u.items_out,
+                u.work,
+                u.work_unit,
+                u.bound_cycles,
+                if u.bound_cycles == 0 {
+                    "-".to_string()
+                } else {
+                    format!("{:.2}", self.cycles as f64 / u.bound_cycles as f64)
+                }
+            );
+        }
+        s
     }
 }

@@ -1,4 +1,6 @@
-//! The cycle model's image equals the bit-true functional model's, bit for bit.
+//! The cycle model's image equals the bit-true functional model's, bit for bit; no unit
+//! beats its work-derived bound; smart ticking equals naive ticking in cycles, every
+//! statistic and the image.
 
 use std::path::Path;
 use vv_fixed::DatapathRegistry;
@@ -20,19 +22,57 @@ fn arch(name: &str) -> ArchConfig {
     .unwrap()
 }
 
+fn cycle(s: &Scene, a: &ArchConfig) -> vv_cycle::CycleRun {
+    let mut reg = DatapathRegistry::new();
+    let setup = Setup::new(s, a, &mut reg).unwrap();
+    vv_cycle::run(&setup).unwrap()
+}
+
+/// Everything a run reports except how often units were ticked.
+fn comparable(r: &vv_cycle::CycleRun) -> String {
+    let mut stats = r.stats.clone();
+    for u in &mut stats.units {
+        u.ticks = 0;
+        u.asleep = 0;
+    }
+    stats.unit_ticks = 0;
+    stats.mode = vv_sim::TickMode::Smart;
+    format!(
+        "{} {:?} {:?} {:?} {:?} {:?}",
+        r.cycles, stats, r.work, r.units, r.fixed_point, r.cost
+    )
+}
+
+/// The invariants every run must hold, whatever the architecture.
+fn check(name: &str, r: &vv_cycle::CycleRun, f: &vv_pipeline::functional::Render) {
+    assert!(
+        r.image == f.image,
+        "{name}: cycle image differs from functional"
+    );
+    assert_eq!(r.work.order_violations, 0, "{name}");
+    for (unit, u) in &r.units {
+        assert!(
+            u.bound.bound_cycles <= r.cycles,
+            "{name}: {unit} needs {} cycles at peak rate but the frame took {}",
+            u.bound.bound_cycles,
+            r.cycles
+        );
+    }
+    for u in &r.stats.units {
+        assert_eq!(u.cycles.total(), r.cycles, "{name}: {}", u.name);
+    }
+}
+
 #[test]
 fn cycle_equals_functional_quick() {
     let s = scene("figure4", 24);
     let a = arch("baseline");
     let f = vv_pipeline::render(&s, &a).unwrap();
-    let mut reg = DatapathRegistry::new();
-    let setup = Setup::new(&s, &a, &mut reg).unwrap();
-    let c = vv_cycle::run(&setup).unwrap();
-    eprintln!("cycles {} work {:?}", c.cycles, c.work);
-    assert_eq!(c.image, f.image);
+    let c = cycle(&s, &a);
+    check("figure4", &c, &f);
 }
 
-const SCENES: [&str; 7] = [
+const SCENES: [&str; 8] = [
     "sphere",
     "quadrics",
     "freeform",
@@ -40,28 +80,47 @@ const SCENES: [&str; 7] = [
     "figure4",
     "figure4-untextured",
     "fog",
+    "offscreen",
 ];
 
 #[test]
-fn every_scene_every_arch_bit_exact() {
+fn every_scene_every_arch_bit_exact_bounded_and_smart_equals_naive() {
     for a in ["baseline", "narrow", "minimal", "wide"] {
-        let arch = arch(a);
+        let smart = arch(a);
+        let mut naive = smart.clone();
+        naive.cycle.skips.smart_ticking = false;
         for s in SCENES {
             let sc = scene(s, 20);
-            let f = vv_pipeline::render(&sc, &arch).unwrap();
-            let mut reg = DatapathRegistry::new();
-            let setup = Setup::new(&sc, &arch, &mut reg).unwrap();
-            let c = vv_cycle::run(&setup).unwrap();
-            assert!(
-                c.image == f.image,
-                "{s} on {a}: cycle image differs from functional"
-            );
-            eprintln!(
-                "{a:9} {s:20} cycles {:8} dropped {:5} tests {} vs {}",
-                c.cycles, c.work.dropped_in_flight, c.work.nodes.tests, f.counters.tests
-            );
+            let f = vv_pipeline::render(&sc, &smart).unwrap();
+            let c = cycle(&sc, &smart);
+            check(&format!("{s} on {a}"), &c, &f);
+            let n = cycle(&sc, &naive);
+            assert_eq!(comparable(&c), comparable(&n), "{s} on {a}: smart vs naive");
+            assert!(n.stats.unit_ticks >= c.stats.unit_ticks);
         }
     }
+}
+
+#[test]
+fn cycle_model_counts_its_own_fixed_point_events() {
+    let s = scene("figure4", 24);
+    let mut a = arch("baseline");
+    let f = vv_pipeline::render(&s, &a).unwrap();
+    let ops = |m: &std::collections::BTreeMap<String, vv_fixed::DatapathReport>| -> u64 {
+        m.values().map(|r| r.counters.ops).sum()
+    };
+    let one = cycle(&s, &a);
+    // One pipeline does at least the functional model's work (plus nodes tested ahead).
+    assert!(ops(&one.fixed_point) >= ops(&f.fixed_point));
+    // Four pipelines each test the nodes above tile size: strictly more events, counted
+    // by the run that produced them.
+    a.cycle.pipelines = 4;
+    let four = cycle(&s, &a);
+    assert!(ops(&four.fixed_point) > ops(&one.fixed_point));
+    assert_eq!(
+        four.fixed_point.keys().collect::<Vec<_>>(),
+        f.fixed_point.keys().collect::<Vec<_>>()
+    );
 }
 
 mod random_architectures {
@@ -70,7 +129,7 @@ mod random_architectures {
     use vv_pipeline::timing::LinkConfig;
 
     fn link() -> impl Strategy<Value = LinkConfig> {
-        (1u32..12, 1u32..6, 1u32..4).prop_map(|(capacity, latency, width)| LinkConfig {
+        (1u32..200, 1u32..6, 1u32..40).prop_map(|(capacity, latency, width)| LinkConfig {
             capacity,
             latency,
             width,
@@ -79,55 +138,67 @@ mod random_architectures {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
-        /// Whatever the lanes, latencies, widths, capacities, pipelines, tiles, cache and
-        /// memory: the cycle image is the functional image and every pixel gets its leaves in
-        /// depth order.
+        /// Whatever the lanes, rates, latencies, widths, capacities, pipelines, tiles, cache,
+        /// memory and skips: the cycle image is the functional image, every pixel gets its
+        /// leaves in depth order, no unit beats its bound, and naive ticking gives the same
+        /// cycles, statistics and image.
         #[test]
-        fn any_timing_is_bit_exact_and_in_order(
+        fn any_timing_is_bit_exact_bounded_and_tick_mode_independent(
             pipelines in 1u32..5, tile_log in 0u32..5, lanes in 1u32..6, ev_lat in 1u32..8,
-            issue in 1u32..4, outstanding in 1u32..12, nodes in 1u32..3, tex_lat in 1u32..8,
-            misses in 1u32..6, ways_log in 0u32..3, mem_lat in 1u32..300, mem_bw in 1u32..3,
-            shader in 1u32..10, links in prop::collection::vec(link(), 8),
-            which in 0usize..3, bypass in any::<bool>(), smart in any::<bool>(),
+            issue in 1u32..4, outstanding in 1u32..12, updates in 1u32..200, evals in 1u32..3,
+            tex_lat in 1u32..8, taps in 1u32..9, banks in 1u32..5, misses in 1u32..6,
+            ways_log in 0u32..3, mem_lat in 1u32..300, mem_bw in 1u32..80, in_flight in 1u32..20,
+            shader in 1u32..10, per_hit in 1u32..3, acc_lat in 1u32..6, fwd in any::<bool>(),
+            links in prop::collection::vec(link(), 9),
+            which in 0usize..3, bypass in any::<bool>(), culling in any::<bool>(),
+            bound_culling in any::<bool>(),
         ) {
             let name = ["figure4", "fog", "freeform"][which];
-            let s = scene(name, 18);
+            let s = scene(name, 16);
             let mut a = arch("baseline");
             let c = &mut a.cycle;
             c.pipelines = pipelines;
             c.tile_size = 1 << tile_log;
-            c.units.evaluator_lanes = lanes;
-            c.units.evaluator_latency = ev_lat;
-            c.units.subdivision_issue_width = issue;
-            c.units.subdivision_outstanding = outstanding;
-            c.units.subdivision_nodes_per_cycle = nodes;
-            c.units.texture_latency = tex_lat;
-            c.units.texture_outstanding_misses = misses;
-            c.units.texel_cache.lines = 16;
-            c.units.texel_cache.ways = 1 << ways_log;
-            c.memory.latency = mem_lat;
-            c.memory.lines_per_cycle = mem_bw;
-            c.units.shader_latency = shader;
+            let u = &mut c.units;
+            u.evaluator.lanes = lanes;
+            u.evaluator.latency = ev_lat;
+            u.subdivision.issue_width = issue;
+            u.subdivision.outstanding = outstanding;
+            u.subdivision.coeff_updates_per_cycle = updates;
+            u.subdivision.centre_evals_per_cycle = evals;
+            u.texture.latency = tex_lat;
+            u.texture.taps_per_cycle = taps;
+            u.texture.cache_banks = banks;
+            u.texture.outstanding_misses = misses;
+            u.texture.cache_lines = 16;
+            u.texture.cache_ways = 1 << ways_log;
+            u.memory.latency = mem_lat;
+            u.memory.bytes_per_cycle = mem_bw;
+            u.memory.max_in_flight = in_flight;
+            u.shader.latency = shader;
+            u.shader.cycles_per_hit = per_hit;
+            u.accumulator.latency = acc_lat;
+            u.accumulator.forwarding = fwd;
             c.skips.texture_bypass = bypass;
-            c.skips.smart_ticking = smart;
+            c.skips.setup_culling = culling;
+            c.skips.bound_test_culling = bound_culling;
             let l = &mut c.links;
             for (slot, v) in [
                 &mut l.setup_to_subdivision, &mut l.subdivision_to_evaluator,
                 &mut l.evaluator_to_subdivision, &mut l.subdivision_to_texture,
                 &mut l.texture_to_shader, &mut l.shader_to_accumulator,
-                &mut l.done_feedback, &mut l.memory_request,
+                &mut l.done_feedback, &mut l.memory_request, &mut l.memory_response,
             ].into_iter().zip(&links) {
                 *slot = *v;
             }
             prop_assert!(a.validate().is_ok());
             let f = vv_pipeline::render(&s, &a).unwrap();
-            let mut reg = DatapathRegistry::new();
-            let setup = Setup::new(&s, &a, &mut reg).unwrap();
-            let r = vv_cycle::run(&setup).unwrap();
-            prop_assert_eq!(r.work.order_violations, 0);
-            prop_assert!(r.image == f.image, "{} differs from the functional image", name);
-            let total: u64 = r.stats.units.iter().map(|u| u.cycles.total()).max().unwrap();
-            prop_assert_eq!(total, r.cycles);
+            let r = cycle(&s, &a);
+            check(name, &r, &f);
+            let mut naive = a.clone();
+            naive.cycle.skips.smart_ticking = false;
+            let n = cycle(&s, &naive);
+            prop_assert_eq!(comparable(&r), comparable(&n));
         }
     }
 }

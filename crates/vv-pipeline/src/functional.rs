@@ -47,9 +47,15 @@ pub struct FixedPointSummary {
 
 impl Render {
     pub fn summary(&self) -> FixedPointSummary {
-        let c = self.fixed_point.values().map(|r| r.counters);
+        FixedPointSummary::of(&self.fixed_point)
+    }
+}
+
+impl FixedPointSummary {
+    /// Totals over per-datapath counts.
+    pub fn of(datapaths: &BTreeMap<String, DatapathReport>) -> FixedPointSummary {
         let (mut o, mut s, mut w) = (0, 0, 0);
-        for x in c {
+        for x in datapaths.values().map(|r| r.counters) {
             o += x.overflows;
             s += x.saturations;
             w += x.wraps;
@@ -58,7 +64,7 @@ impl Render {
             overflows: o,
             saturations: s,
             wraps: w,
-            datapaths: self.fixed_point.clone(),
+            datapaths: datapaths.clone(),
         }
     }
 }
@@ -69,6 +75,10 @@ impl Render {
 pub struct Entry {
     pub id: usize,
     pub inside: bool,
+    /// Found outside by an earlier test but kept in the mask because bound-test culling is
+    /// off: its coefficients are still carried and tested, its classes are ignored (outside
+    /// a node is outside every part of it).
+    pub outside: bool,
     pub q: Vec<FxQuadric>,
 }
 
@@ -87,6 +97,13 @@ impl Node {
     /// Whether the evaluator has anything to test (some object not known inside).
     pub fn needs_test(&self) -> bool {
         self.objs.iter().any(|e| !e.inside)
+    }
+
+    /// Words of the node on a link or in the node stack: a 4-word header (square, depth
+    /// range, tag), one word per object of the mask, ten per quadric carried (A, b, c).
+    pub fn words(&self) -> u32 {
+        let q: usize = self.objs.iter().map(|e| e.q.len()).sum();
+        (4 + self.objs.len() + 10 * q).min(u32::MAX as usize) as u32
     }
 
     /// Quadric bounds one test of this node costs (the evaluator's work).
@@ -171,6 +188,11 @@ pub struct Setup<'a> {
     eps: i128,
     inv_cos: Vec<i128>,
     bg: [i128; 3],
+    /// Per object: dropped by the setup unit's view-volume test.
+    culled: Vec<bool>,
+    /// The registered datapaths with the events of setup itself: a model that counts its
+    /// own events starts from a clone of it (the cycle model gives one to each unit).
+    pub registry: DatapathRegistry,
 }
 
 impl<'a> Setup<'a> {
@@ -214,6 +236,12 @@ impl<'a> Setup<'a> {
             eps,
             inv_cos,
             bg,
+            culled: if arch.cycle.skips.setup_culling {
+                crate::cull::view_culled(scene)
+            } else {
+                vec![false; scene.objects.len()]
+            },
+            registry: reg.clone(),
             u,
         })
     }
@@ -227,14 +255,20 @@ impl<'a> Setup<'a> {
         Pixel::new(&self.u)
     }
 
-    /// The root node: the whole screen cube, every object possibly crossing.
+    /// Objects the setup unit's view-volume test drops (all false when setup culling is off).
+    pub fn setup_culled(&self) -> &[bool] {
+        &self.culled
+    }
+
+    /// The root node: the whole screen cube, every object not culled at setup possibly
+    /// crossing.
     pub fn root<S: EventSink>(&self, sink: &mut S) -> Node {
         let side = 1u32 << self.levels;
         let zmax = 1u64 << self.arch.algorithm.depth_bits;
         let half = side as f64 / 2.0;
         let (c, h) = (DVec3::new(half, half, 0.5), DVec3::new(half, half, 0.5));
         let mut objs = Vec::new();
-        for id in 0..self.objects.len() {
+        for id in (0..self.objects.len()).filter(|&id| !self.culled[id]) {
             let mut q = Vec::new();
             for m in &self.objects[id].quadrics {
                 let l = LocalQuadric::from_screen(m, c, h);
@@ -244,6 +278,7 @@ impl<'a> Setup<'a> {
             objs.push(Entry {
                 id,
                 inside: false,
+                outside: false,
                 q,
             });
         }
@@ -319,14 +354,29 @@ impl<'a> Setup<'a> {
             (1.0, 1.0)
         };
         let mut crossing = false;
+        let culling = self.arch.cycle.skips.bound_test_culling;
+        let mut live = 0;
         node.objs.retain_mut(|e| {
             if e.inside {
+                live += 1;
                 return true;
             }
-            match self.classify(e, w4, sink, n) {
-                Class::Outside => {
+            let class = self.classify(e, w4, sink, n);
+            if e.outside {
+                // Tested again (the cost of not culling); still outside.
+                return true;
+            }
+            live += 1;
+            match class {
+                Class::Outside if culling => {
                     n.objects_dropped += 1;
                     false
+                }
+                Class::Outside => {
+                    n.objects_dropped += 1;
+                    e.outside = true;
+                    live -= 1;
+                    true
                 }
                 Class::Inside => {
                     e.inside = true;
@@ -339,7 +389,7 @@ impl<'a> Setup<'a> {
                 }
             }
         });
-        if node.objs.is_empty() {
+        if live == 0 {
             if had_objects {
                 n.culled_by_test += 1;
             }
@@ -367,6 +417,13 @@ impl<'a> Setup<'a> {
         let pixel = node.size == 1;
         let finest = node.z1 - node.z0 == 1;
         let translucent_inside = node.objs.iter().any(|e| e.inside && !self.opaque[e.id]);
+        if !node.objs.iter().any(|e| !e.outside) {
+            // Bound-test culling off and every object outside: split in x and y down to
+            // pixels, carrying and testing the objects, producing nothing.
+            if pixel {
+                return;
+            }
+        }
         let must_split_z = crossing || (!cfg.uniform_segments && translucent_inside);
         if pixel && (finest || !must_split_z) {
             self.leaf(&node, crossing, sink, n, leaves);
@@ -399,6 +456,7 @@ impl<'a> Setup<'a> {
                     let to_ray = !pixel && half_size == 1;
                     let mut objs = Vec::with_capacity(node.objs.len());
                     for e in &node.objs {
+                        n.coeff_updates += 10 * e.q.len() as u64;
                         let mut q = Vec::with_capacity(e.q.len());
                         for fq in &e.q {
                             let c = ev::child(fq, [sx, sy, sz], &self.u, sink);
@@ -407,6 +465,7 @@ impl<'a> Setup<'a> {
                         objs.push(Entry {
                             id: e.id,
                             inside: e.inside,
+                            outside: e.outside,
                             q,
                         });
                     }
@@ -437,8 +496,13 @@ impl<'a> Setup<'a> {
         } else if crossing {
             let mut first = None;
             let mut chosen = None;
-            for e in node.objs.iter().filter(|e| !e.inside && self.opaque[e.id]) {
+            for e in node
+                .objs
+                .iter()
+                .filter(|e| !e.inside && !e.outside && self.opaque[e.id])
+            {
                 first.get_or_insert(e.id);
+                n.centre_evals += 1;
                 if self.centre_value(e, node, sink) >= 0 {
                     chosen = Some(e.id);
                     break;
@@ -450,7 +514,13 @@ impl<'a> Setup<'a> {
         }
         let mut media = Vec::new();
         for e in &node.objs {
-            if !self.opaque[e.id] && (e.inside || self.centre_value(e, node, sink) >= 0) {
+            if self.opaque[e.id] || e.outside {
+                continue;
+            }
+            if !e.inside {
+                n.centre_evals += 1;
+            }
+            if e.inside || self.centre_value(e, node, sink) >= 0 {
                 media.push(e.id);
             }
         }
@@ -637,7 +707,12 @@ impl Functional<'_, '_> {
             return;
         }
         let crossing = match self.setup.test(&mut node, &mut self.reg, &mut self.n) {
-            Tested::Empty => return,
+            Tested::Empty
+                if self.setup.arch.cycle.skips.bound_test_culling || node.objs.is_empty() =>
+            {
+                return
+            }
+            Tested::Empty => false,
             Tested::Kept { crossing } => crossing,
         };
         let mark = self.children.len();

@@ -77,6 +77,10 @@ pub struct Counters {
     pub hits: u64,
     /// Pixels ended by ε (transparency below ε without an opaque hit).
     pub early_terminated_pixels: u64,
+    /// Child coefficient updates by shifts and adds: ten per quadric of every child made.
+    pub coeff_updates: u64,
+    /// Free-form evaluations at a leaf node's centre (hit choice and medium weighting).
+    pub centre_evals: u64,
 }
 
 impl std::ops::AddAssign<&Counters> for Counters {
@@ -92,6 +96,8 @@ impl std::ops::AddAssign<&Counters> for Counters {
         self.leaf_segments += o.leaf_segments;
         self.hits += o.hits;
         self.early_terminated_pixels += o.early_terminated_pixels;
+        self.coeff_updates += o.coeff_updates;
+        self.centre_evals += o.centre_evals;
     }
 }
 
@@ -170,6 +176,8 @@ struct Golden<'a> {
     done: Vec<bool>,
     tree: DoneTree,
     n: Counters,
+    /// Centre evaluations (counted through `&self`).
+    centre_evals: std::cell::Cell<u64>,
 }
 
 /// Renders `scene` with the golden model.
@@ -198,9 +206,11 @@ pub fn render(scene: &Scene, cfg: &GoldenConfig) -> Render {
         done: vec![false; n],
         tree: DoneTree::new(levels, w, h),
         n: Counters::default(),
+        centre_evals: std::cell::Cell::new(0),
     };
     let root = g.root(side);
     g.visit(root);
+    g.n.centre_evals = g.centre_evals.get();
     let mut image = Frame::new(w, h);
     for i in 0..n {
         let c = g.c[i] + scene.background * g.t[i];
@@ -281,6 +291,7 @@ impl Golden<'_> {
 
     /// F at the node's centre (for the inside-weighting of leaf segments).
     fn centre_value(&self, e: &Entry, node: &Node) -> f64 {
+        self.centre_evals.set(self.centre_evals.get() + 1);
         let o = &self.objects[e.id];
         let (c, _) = self.geometry(node);
         let w4c = w4_at(self.g, c);
@@ -389,7 +400,8 @@ impl Golden<'_> {
                                 })
                                 .collect(),
                         })
-                        .collect();
+                        .collect::<Vec<Entry>>();
+                    self.n.coeff_updates += 10 * objs.iter().map(|e| e.q.len() as u64).sum::<u64>();
                     self.visit(Node {
                         x0,
                         y0,

@@ -209,8 +209,10 @@ impl<M> Fifo<M> {
     #[inline]
     pub fn room(&self, now: u64) -> usize {
         let w = u64::from(self.spec.width);
-        let port = (now.saturating_add(1).saturating_mul(w)).saturating_sub(self.port_free.max(now.saturating_mul(w)));
-        let cap_room = u64::from(self.spec.capacity).saturating_sub(self.words + self.popped_now(now));
+        let port = (now.saturating_add(1).saturating_mul(w))
+            .saturating_sub(self.port_free.max(now.saturating_mul(w)));
+        let cap_room =
+            u64::from(self.spec.capacity).saturating_sub(self.words + self.popped_now(now));
         cap_room.min(port) as usize
     }
 
@@ -229,16 +231,18 @@ impl<M> Fifo<M> {
         let held = self.words + self.popped_now(now);
         let fits = held + u64::from(words) <= u64::from(self.spec.capacity);
         // An item larger than the whole FIFO passes through an empty one.
-        if !fits && !(held == 0 && self.q.is_empty()) {
+        let empty = held == 0 && self.q.is_empty();
+        if !(fits || empty) {
             return Some(RefuseReason::Full);
         }
         None
     }
 
+    /// The oldest item, if it may be popped at `now`.
     #[inline]
     pub fn peek(&self, now: u64) -> Option<&M> {
         match self.q.front() {
-            Some(s) if s.ready <= now => Some(&s.item),
+            Some(s) if s.ready <= now && self.read_port_takes(now, s.words) => Some(&s.item),
             _ => None,
         }
     }
@@ -344,7 +348,10 @@ mod tests {
         let mut f: Fifo<u32> = Fifo::new(FifoSpec::new("f", 8, 1, 2));
         // 5 words take the write port for cycles 0, 1 and half of 2: visible at 2 + 1.
         assert_eq!(f.push(0, 1, 5).unwrap(), 3);
-        assert_eq!(f.push(0, 2, 1).unwrap_err().reason, RefuseReason::WidthExhausted);
+        assert_eq!(
+            f.push(0, 2, 1).unwrap_err().reason,
+            RefuseReason::WidthExhausted
+        );
         assert_eq!(f.port_free_cycle(), 2);
         assert_eq!(f.room(1), 0, "write port busy all of cycle 1");
         // Cycle 2: one slot left on the port, 3 words of capacity.

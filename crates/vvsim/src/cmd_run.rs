@@ -152,9 +152,12 @@ pub(crate) fn run(
         c.cycles, c.fps, c.clock_mhz, c.pipelines
     );
     println!(
-        "bottleneck   {} ({:.1}% busy)",
-        c.bottleneck.unit,
-        c.bottleneck.utilization * 100.0
+        "bottleneck   {} ({} cycles of {} at peak rate, {:.1}% occupied; cycles ÷ bound {:.2})",
+        c.bound.unit,
+        c.bound.bound_cycles,
+        c.bound.work_unit,
+        c.bound.utilization * 100.0,
+        c.cycles_over_bound
     );
     println!(
         "bit exact    {} (cycle model vs bit-true functional model)",

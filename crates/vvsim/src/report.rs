@@ -86,10 +86,13 @@ pub(crate) fn markdown(r: &RunReport) -> String {
     let _ = writeln!(m, "| pipelines | {} |", c.pipelines);
     let _ = writeln!(
         m,
-        "| bottleneck | {} ({:.1}% busy) |",
-        c.bottleneck.unit,
-        c.bottleneck.utilization * 100.0
+        "| bottleneck (highest work bound) | {}: {} cycles of {}, {:.1}% occupied |",
+        c.bound.unit,
+        c.bound.bound_cycles,
+        c.bound.work_unit,
+        c.bound.utilization * 100.0
     );
+    let _ = writeln!(m, "| cycles ÷ bound | {:.2} |", c.cycles_over_bound);
     let _ = writeln!(
         m,
         "| bit exact vs functional | {} |",
@@ -118,24 +121,13 @@ pub(crate) fn markdown(r: &RunReport) -> String {
         "| host | {:.2} s, {:.0} cycles/s, slowdown {:.0}× |\n",
         r.host.wall_s, r.host.cycles_per_s, r.host.slowdown
     );
-    let _ = writeln!(m, "## Units (cycles)\n\n| unit | busy | stalled | starved | idle | utilisation |\n|---|---|---|---|---|---|");
-    for (n, u) in &c.units {
-        let _ = writeln!(
-            m,
-            "| {n} | {} | {} | {} | {} | {:.1}% |",
-            u.busy,
-            u.stalled,
-            u.starved,
-            u.idle,
-            u.utilization * 100.0
-        );
-    }
-    let _ = writeln!(m, "\n## Links\n\n| link | capacity | pushes | refused | max occupancy | mean occupancy |\n|---|---|---|---|---|---|");
+    let _ = writeln!(m, "## Units (cycles)\n\n{}", c.markdown_units());
+    let _ = writeln!(m, "\n## Links (sizes in words)\n\n| link | capacity | width | pushes | words | refused | max occupancy | mean occupancy |\n|---|---|---|---|---|---|---|---|");
     for (n, f) in &c.fifos {
         let _ = writeln!(
             m,
-            "| {n} | {} | {} | {} | {} | {:.2} |",
-            f.capacity, f.pushes, f.refused, f.max_occupancy, f.mean_occupancy
+            "| {n} | {} | {} | {} | {} | {} | {} | {:.2} |",
+            f.capacity, f.width, f.pushes, f.words, f.refused, f.max_occupancy, f.mean_occupancy
         );
     }
     let _ = writeln!(m, "\n## Skips\n\n| skip | on | saved |\n|---|---|---|");

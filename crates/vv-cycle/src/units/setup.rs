@@ -1,94 +1,133 @@
-//! Scene setup: quadrics to screen space (done by the host in `Setup::new`), the root test
-//! that drops objects outside the view volume (setup culling), and the root node handed to
-//! every pipeline.
+//! Scene setup: each object's quadrics to screen space (the host computes the values in
+//! `Setup::new`; this unit spends the cycles), the per-object view-volume test of setup
+//! culling (`vv_pipeline::cull`, its result in `Setup::setup_culled`), and the root node,
+//! without the culled objects, handed to every pipeline. The pipelines test the root.
+//!
+//! Cost: Σ over objects of transform_cycles_per_object, plus cull_cycles_per_object each
+//! with setup culling on; then one root per pipeline over the setup links.
 
+use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::msg::Msg;
-use vv_fixed::NoCount;
-use vv_pipeline::functional::{Node, Setup, Tested};
-use vv_ref::Counters;
-use vv_sim::{Ctx, FifoId, Tick, Unit};
+use vv_pipeline::functional::{Node, Setup};
+use vv_pipeline::timing::SetupParams;
+use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
 
 pub struct SetupUnit<'s, 'a> {
-    setup: &'s Setup<'a>,
+    _setup: std::marker::PhantomData<&'s Setup<'a>>,
     outputs: Vec<FifoId>,
-    culling: bool,
-    /// Setup cycles still to spend (transform and root test), counted down as busy cycles.
+    /// Setup cycles still to spend, counted down as busy cycles.
     left: u64,
-    started: bool,
+    cycles: u64,
     /// The root per pipeline still to send.
-    pending: Vec<Option<(Box<Node>, Option<Tested>)>>,
-    pub counters: Counters,
+    pending: Vec<Option<Box<Node>>>,
+    objects: u64,
+    tested: u64,
     /// Objects dropped at setup (outside the view volume).
     pub culled_objects: u64,
+    reg: vv_fixed::DatapathRegistry,
 }
 
 impl<'s, 'a> SetupUnit<'s, 'a> {
-    pub fn new(
-        setup: &'s Setup<'a>,
-        outputs: Vec<FifoId>,
-        culling: bool,
-        cycles_per_object: u32,
-    ) -> Self {
-        let n = outputs.len();
+    pub fn new(setup: &'s Setup<'a>, outputs: Vec<FifoId>, p: SetupParams) -> Self {
+        let culling = setup.arch.cycle.skips.setup_culling;
+        let objects = setup.scene.objects.len() as u64;
+        let per = u64::from(p.transform_cycles_per_object)
+            + if culling {
+                u64::from(p.cull_cycles_per_object)
+            } else {
+                0
+            };
+        let cycles = (objects * per).max(1);
+        let mut reg = setup.registry.clone();
+        reg.reset();
+        let root = setup.root(&mut reg);
         SetupUnit {
-            left: (setup.scene.objects.len() as u64 * cycles_per_object as u64).max(1),
-            started: false,
-            setup,
+            reg,
+            left: cycles,
+            cycles,
+            pending: outputs
+                .iter()
+                .map(|_| Some(Box::new(root.clone())))
+                .collect(),
+            _setup: std::marker::PhantomData,
             outputs,
-            culling,
-            pending: (0..n).map(|_| None).collect(),
-            counters: Counters::default(),
-            culled_objects: 0,
+            objects,
+            tested: if culling { objects } else { 0 },
+            culled_objects: setup.setup_culled().iter().filter(|&&c| c).count() as u64,
         }
     }
 }
 
 impl Unit<Msg> for SetupUnit<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
-        if !self.started {
-            // Screen-space transform and (with culling) one root test for the whole frame.
-            let mut root = self.setup.root(&mut NoCount);
-            let tested = if self.culling {
-                let before = root.objs.len() as u64;
-                let t = self.setup.test(&mut root, &mut NoCount, &mut self.counters);
-                self.culled_objects = before - root.objs.len() as u64;
-                Some(t)
-            } else {
-                None
-            };
-            for p in self.pending.iter_mut() {
-                *p = Some((Box::new(root.clone()), tested));
-            }
-            self.started = true;
-        }
         if self.left > 0 {
             self.left -= 1;
             return Tick::Busy;
         }
-        let mut progress = false;
         let mut stalled = false;
         for (i, slot) in self.pending.iter_mut().enumerate() {
-            if let Some((node, t)) = slot.take() {
-                match ctx.push(self.outputs[i], Msg::Root(node, t)) {
-                    Ok(()) => progress = true,
-                    Err(r) => {
-                        if let Msg::Root(node, t) = r.item {
-                            *slot = Some((node, t));
-                        }
-                        stalled = true;
+            if let Some(node) = slot.take() {
+                let words = node.words();
+                if let Err(r) = ctx.push_words(self.outputs[i], Msg::Root(node), words) {
+                    if let Msg::Root(node) = r.item {
+                        *slot = Some(node);
                     }
+                    stalled = true;
                 }
             }
         }
-        super::outcome(progress, stalled, false)
+        outcome(false, false, stalled, !stalled)
     }
 
     fn has_work(&self) -> bool {
-        !self.started || self.left > 0 || self.pending.iter().any(Option::is_some)
+        self.left > 0 || self.pending.iter().any(Option::is_some)
     }
 
     fn describe(&self) -> String {
-        let left = self.pending.iter().filter(|p| p.is_some()).count();
-        format!("{left} root node(s) to send")
+        format!(
+            "{} setup cycle(s) left, {} root(s) to send",
+            self.left,
+            self.pending.iter().filter(|p| p.is_some()).count()
+        )
+    }
+}
+
+impl HwUnit for SetupUnit<'_, '_> {
+    const STATS: &'static [StatDesc] = &[
+        stat("objects", "objects", "objects transformed to screen space"),
+        stat(
+            "objects_tested",
+            "objects",
+            "objects tested against the view volume (setup culling on)",
+        ),
+        stat(
+            "objects_culled",
+            "objects",
+            "objects the view-volume test dropped: they never reach a pipeline",
+        ),
+    ];
+
+    fn stat_values(&self) -> Vec<u64> {
+        vec![self.objects, self.tested, self.culled_objects]
+    }
+
+    fn ports(&self) -> Ports {
+        Ports {
+            inputs: vec![],
+            outputs: self.outputs.clone(),
+        }
+    }
+
+    /// objects × (transform + cull) cycles.
+    fn bound(&self) -> Bound {
+        Bound {
+            work: self.objects,
+            unit: "objects",
+            bound_cycles: self.cycles,
+        }
+    }
+
+    fn registry(&self) -> Option<&vv_fixed::DatapathRegistry> {
+        Some(&self.reg)
     }
 }

@@ -1,26 +1,34 @@
 //! The subdivision stage: a node stack in depth-first, front-to-back order.
 //!
 //! Each cycle it takes the done messages of the ε feedback and the evaluator's results,
-//! expands the top of the stack when it is tested (children pushed so the front one is on
-//! top; leaf work sent to the texture unit), and issues untested nodes from the top of the
-//! stack to the evaluator, up to its look-ahead. Expansion happens strictly in stack order, so
-//! every pixel receives its leaves in exactly the order the functional model produces them,
-//! however many nodes are at the evaluator; testing ahead only hides the evaluator's latency.
+//! writes back a finished expansion (children onto the stack, the front one on top; leaves
+//! towards the texture unit), starts the next expansion of the top of the stack, and issues
+//! untested nodes from the top of the stack to the evaluator, up to its look-ahead.
+//! Expansion happens strictly in stack order, so every pixel receives its leaves in exactly
+//! the order the functional model produces them, however many nodes are at the evaluator.
+//!
+//! Cost model: expanding a node takes ⌈updates / coeff_updates_per_cycle⌉ +
+//! ⌈evals / centre_evals_per_cycle⌉ cycles (at least one), where updates = 10 per quadric of
+//! every child made and evals = the leaf's free-form centre evaluations; its results are
+//! written back when it ends. Discarding a culled node takes one cycle of the stack. The
+//! stack holds `stack_words` words; an expansion starts only when the most its children can
+//! take (8 × the node's words; 2 × below pixel level) fits.
 
-use crate::msg::{Msg, Work};
+use super::{outcome, stat, Bound, HwUnit, Ports};
+use crate::msg::{work_words, Msg, Work};
 use std::collections::VecDeque;
-use vv_fixed::NoCount;
+use vv_fixed::DatapathRegistry;
 use vv_pipeline::functional::{DoneTree, Leaf, Node, Setup, Tested};
+use vv_pipeline::timing::SubdivisionParams;
 use vv_ref::Counters;
-use vv_sim::{Ctx, FifoId, Tick, Unit};
+use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum State {
     Untested,
     /// At the evaluator under this slot number.
     InFlight(u64),
-    /// Tested; true when by the evaluator (false: by setup).
-    Tested(Tested, bool),
+    Tested(Tested),
 }
 
 struct Slot {
@@ -30,6 +38,8 @@ struct Slot {
     x0: u32,
     y0: u32,
     size: u32,
+    /// Words it takes in the stack (its size when it left, while at the evaluator).
+    words: u32,
     state: State,
 }
 
@@ -41,31 +51,40 @@ pub struct Links {
     pub done: FifoId,
 }
 
+/// This pipeline's share of the screen: tile (tx, ty) is ours when (tx + ty) mod count ==
+/// index.
+#[derive(Debug, Clone, Copy)]
+pub struct Share {
+    pub index: u32,
+    pub count: u32,
+    pub tile: u32,
+}
+
 pub struct Subdivision<'s, 'a> {
     setup: &'s Setup<'a>,
     links: Links,
-    /// This pipeline's index and the pipeline count: tile (tx, ty) is ours when
-    /// (tx + ty) mod count == index.
-    index: u32,
-    count: u32,
-    tile: u32,
+    share: Share,
+    p: SubdivisionParams,
+    bound_test_culling: bool,
     stack: Vec<Slot>,
-    stack_capacity: usize,
+    stack_used: u64,
     next_slot: u64,
     outstanding: u32,
-    max_outstanding: u32,
-    issue_width: u32,
-    nodes_per_cycle: u32,
-    bound_test_culling: bool,
     tree: DoneTree,
     /// Pixels already marked in `tree` (a hit marks its pixel at once; the accumulator's done
     /// message for it then changes nothing).
     marked: Vec<bool>,
     /// Leaf work waiting for room towards the texture unit.
     pending: VecDeque<Box<Work>>,
+    /// The expansion in flight ends (its results are written back) at this cycle; its
+    /// children and leaves wait in the scratch buffers.
+    expanding: Option<u64>,
+    scratch_children: Vec<Node>,
+    scratch_leaves: Vec<Leaf>,
     got_root: bool,
     eof_sent: bool,
     pub counters: Counters,
+    reg: DatapathRegistry,
     /// Node visits at pixel level per pixel of the frame (the cost map).
     pub cost: Vec<u32>,
     /// Nodes tested ahead that the done-mask then culled (evaluator work wasted by the
@@ -73,48 +92,49 @@ pub struct Subdivision<'s, 'a> {
     pub tested_then_culled: u64,
     /// Nodes culled because their test left no object (bound-test culling).
     pub culled_empty: u64,
-    scratch_children: Vec<Node>,
-    scratch_leaves: Vec<Leaf>,
-}
-
-pub struct Params {
-    pub index: u32,
-    pub count: u32,
-    pub tile: u32,
-    pub stack_capacity: u32,
-    pub max_outstanding: u32,
-    pub issue_width: u32,
-    pub nodes_per_cycle: u32,
-    pub bound_test_culling: bool,
+    expansions: u64,
+    discards: u64,
+    expand_cycles: u64,
+    max_stack_words: u64,
 }
 
 impl<'s, 'a> Subdivision<'s, 'a> {
-    pub fn new(setup: &'s Setup<'a>, links: Links, p: Params) -> Self {
+    pub fn new(
+        setup: &'s Setup<'a>,
+        links: Links,
+        share: Share,
+        p: SubdivisionParams,
+        bound_test_culling: bool,
+    ) -> Self {
+        let mut reg = setup.registry.clone();
+        reg.reset();
         let mut sub = Subdivision {
             setup,
             links,
-            index: p.index,
-            count: p.count,
-            tile: p.tile,
-            stack: Vec::with_capacity(p.stack_capacity as usize),
-            stack_capacity: p.stack_capacity as usize,
+            share,
+            p,
+            bound_test_culling,
+            stack: Vec::new(),
+            stack_used: 0,
             next_slot: 0,
             outstanding: 0,
-            max_outstanding: p.max_outstanding,
-            issue_width: p.issue_width,
-            nodes_per_cycle: p.nodes_per_cycle,
-            bound_test_culling: p.bound_test_culling,
             tree: DoneTree::new(setup.levels, setup.width, setup.height),
             marked: vec![false; setup.pixels()],
-            pending: VecDeque::new(),
+            pending: VecDeque::with_capacity(p.leaf_buffer as usize),
+            expanding: None,
+            scratch_children: Vec::with_capacity(8),
+            scratch_leaves: Vec::with_capacity(2),
             got_root: false,
             eof_sent: false,
             counters: Counters::default(),
+            reg,
             cost: vec![0; setup.pixels()],
             tested_then_culled: 0,
             culled_empty: 0,
-            scratch_children: Vec::new(),
-            scratch_leaves: Vec::new(),
+            expansions: 0,
+            discards: 0,
+            expand_cycles: 0,
+            max_stack_words: 0,
         };
         // Other pipelines' pixels count as done here, so a node whose own pixels are done is
         // culled even when it straddles tiles.
@@ -131,9 +151,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
     /// Whether the square (x0, y0, size) holds a tile of this pipeline.
     fn owns(&self, x0: u32, y0: u32, size: u32) -> bool {
         owns(
-            self.index,
-            self.count,
-            self.tile,
+            self.share,
             x0,
             y0,
             size,
@@ -143,13 +161,23 @@ impl<'s, 'a> Subdivision<'s, 'a> {
     }
 
     fn push_slot(&mut self, node: Node, state: State) {
+        let words = node.words();
+        self.stack_used += u64::from(words);
+        self.max_stack_words = self.max_stack_words.max(self.stack_used);
         self.stack.push(Slot {
             x0: node.x0,
             y0: node.y0,
             size: node.size,
+            words,
             node: Some(Box::new(node)),
             state,
         });
+    }
+
+    fn pop_slot(&mut self) -> Slot {
+        let s = self.stack.pop().expect("top exists");
+        self.stack_used -= u64::from(s.words);
+        s
     }
 
     fn mark(&mut self, x: u32, y: u32) {
@@ -160,59 +188,151 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
     }
 
-    /// One expansion of the top of the stack, if it is ready.
-    fn expand_top(&mut self) -> Expand {
+    /// Done messages and the root.
+    fn take_inputs(&mut self, ctx: &mut Ctx<'_, Msg>) {
+        while let Some(m) = ctx.pop(self.links.done) {
+            if let Msg::Done { x, y } = m {
+                self.mark(x, y);
+            }
+        }
+        if !self.got_root {
+            if let Some(Msg::Root(node)) = ctx.pop(self.links.from_setup) {
+                self.got_root = true;
+                if self.owns(node.x0, node.y0, node.size) {
+                    self.push_slot(*node, State::Untested);
+                }
+            }
+        }
+    }
+
+    /// The evaluator's results go back into their stack slots.
+    fn take_results(&mut self, ctx: &mut Ctx<'_, Msg>) {
+        while let Some(m) = ctx.pop(self.links.from_evaluator) {
+            let Msg::Tested { slot, node, result } = m else {
+                continue;
+            };
+            self.outstanding -= 1;
+            if let Some(s) = self
+                .stack
+                .iter_mut()
+                .rev()
+                .find(|s| s.state == State::InFlight(slot))
+            {
+                let words = node.words();
+                self.stack_used -= u64::from(s.words - words.min(s.words));
+                s.words = words.min(s.words);
+                s.node = Some(node);
+                s.state = State::Tested(result);
+            }
+        }
+    }
+
+    /// Writes a finished expansion back. Returns whether it did.
+    fn write_back(&mut self, now: u64) -> bool {
+        match self.expanding {
+            Some(end) if end <= now => {}
+            _ => return false,
+        }
+        self.expanding = None;
+        let mut leaves = std::mem::take(&mut self.scratch_leaves);
+        for leaf in leaves.drain(..) {
+            // An opaque hit ends its pixel whatever the accumulator holds: no need to wait
+            // for the feedback before culling the nodes behind it.
+            if let Leaf::Hit { x, y, .. } = leaf {
+                self.mark(x, y);
+            }
+            self.pending.push_back(Work::new(leaf));
+        }
+        self.scratch_leaves = leaves;
+        let mut children = std::mem::take(&mut self.scratch_children);
+        // Front child on top.
+        while let Some(c) = children.pop() {
+            self.push_slot(c, State::Untested);
+        }
+        self.scratch_children = children;
+        true
+    }
+
+    /// Leaf work out, in order. Returns (sent, refused).
+    fn send_leaves(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, bool) {
+        let mut sent = false;
+        while let Some(w) = self.pending.pop_front() {
+            let words = work_words(&w);
+            match ctx.push_words(self.links.to_texture, Msg::Work(w), words) {
+                Ok(()) => sent = true,
+                Err(r) => {
+                    if let Msg::Work(w) = r.item {
+                        self.pending.push_front(w);
+                    }
+                    return (sent, true);
+                }
+            }
+        }
+        (sent, false)
+    }
+
+    /// One action on the top of the stack: discard it (culled), or start its expansion.
+    fn top(&mut self, now: u64) -> Top {
+        if self.expanding.is_some() {
+            return Top::Busy;
+        }
         let Some(top) = self.stack.last() else {
-            return Expand::NotReady;
+            return Top::Nothing;
         };
         let culled = self.tree.all_done(top.x0, top.y0, top.size);
-        let (result, from_evaluator) = match top.state {
-            State::InFlight(_) => return Expand::NotReady,
+        let result = match top.state {
+            State::InFlight(_) => return Top::Nothing,
             State::Untested if !culled && top.node.as_ref().is_some_and(|n| n.needs_test()) => {
-                return Expand::NotReady
+                return Top::Nothing
             }
-            State::Untested => (None, false),
-            State::Tested(t, e) => (Some(t), e),
+            State::Untested => None,
+            State::Tested(t) => Some(t),
         };
-        // An empty node is culled by its test (counted by whoever tested it).
-        if result == Some(Tested::Empty) && self.bound_test_culling {
-            self.stack.pop();
-            self.counters.nodes_visited += 1;
-            self.culled_empty += 1;
-            return Expand::Done;
-        }
         if culled {
-            self.stack.pop();
+            let s = self.pop_slot();
             self.counters.nodes_visited += 1;
             self.counters.culled_by_done += 1;
-            if from_evaluator {
+            if matches!(s.state, State::Tested(_)) {
                 self.tested_then_culled += 1;
             }
-            return Expand::Done;
+            self.discards += 1;
+            return Top::Done;
         }
-        // Children must fit before the node leaves the stack. Only expansions free entries,
-        // so a stack this full never drains: the watchdog reports it (see describe()).
+        // An empty node is culled by its test (counted by whoever tested it).
+        if result == Some(Tested::Empty) && self.bound_test_culling {
+            self.pop_slot();
+            self.counters.nodes_visited += 1;
+            self.culled_empty += 1;
+            self.discards += 1;
+            return Top::Done;
+        }
+        // Room for its results: leaves in the leaf buffer, children in the stack.
+        if self.pending.len() + 2 > self.p.leaf_buffer as usize {
+            return Top::Blocked;
+        }
         let max_children = if top.size == 1 { 2 } else { 8 };
-        if self.stack.len() - 1 + max_children > self.stack_capacity {
-            return Expand::StackFull;
+        let need = self.stack_used - u64::from(top.words) + max_children * u64::from(top.words);
+        if need > u64::from(self.p.stack_words) {
+            return Top::Blocked;
         }
-        let slot = self.stack.pop().expect("top exists");
+        let slot = self.pop_slot();
         let mut node = *slot.node.expect("node present");
+        let before = (self.counters.coeff_updates, self.counters.centre_evals);
         // A node with nothing left to test needs no evaluator pass (as in the functional
         // model, where its test computes no bound).
         let tested = match result {
             Some(t) => t,
-            None => self.setup.test(&mut node, &mut NoCount, &mut self.counters),
+            None => self
+                .setup
+                .test(&mut node, &mut self.reg, &mut self.counters),
         };
         self.counters.nodes_visited += 1;
         let crossing = match tested {
-            Tested::Empty if self.bound_test_culling => {
+            Tested::Empty if self.bound_test_culling || node.objs.is_empty() => {
                 self.culled_empty += 1;
-                return Expand::Done;
+                self.discards += 1;
+                return Top::Done;
             }
-            // Without bound-test culling an empty node is split in x and y down to pixels,
-            // where it produces nothing.
-            Tested::Empty if node.size == 1 => return Expand::Done,
             Tested::Empty => false,
             Tested::Kept { crossing } => crossing,
         };
@@ -220,93 +340,96 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             let i = (node.y0 * self.setup.width + node.x0) as usize;
             self.cost[i] += 1;
         }
-        let mut children = std::mem::take(&mut self.scratch_children);
-        let mut leaves = std::mem::take(&mut self.scratch_leaves);
-        let (index, count, tile, w, h) = (
-            self.index,
-            self.count,
-            self.tile,
-            self.setup.width,
-            self.setup.height,
+        let share = self.share;
+        let (w, h) = (self.setup.width, self.setup.height);
+        self.setup.expand(
+            node,
+            crossing,
+            |x, y, s| owns(share, x, y, s, w, h),
+            &mut self.reg,
+            &mut self.counters,
+            &mut self.scratch_children,
+            &mut self.scratch_leaves,
         );
-        let keep = |x, y, s| owns(index, count, tile, x, y, s, w, h);
-        if matches!(tested, Tested::Empty) {
-            split_empty(&node, self.setup, keep, &mut children);
-        } else {
-            self.setup.expand(
-                node,
-                crossing,
-                keep,
-                &mut NoCount,
-                &mut self.counters,
-                &mut children,
-                &mut leaves,
-            );
-        }
-        for leaf in leaves.drain(..) {
-            // An opaque hit ends its pixel whatever the accumulator holds: no need to wait
-            // for the feedback before culling the nodes behind it.
-            if let Leaf::Hit { x, y, .. } = leaf {
-                self.mark(x, y);
+        let updates = self.counters.coeff_updates - before.0;
+        let evals = self.counters.centre_evals - before.1;
+        let cycles = (updates.div_ceil(self.p.coeff_updates_per_cycle.into())
+            + evals.div_ceil(self.p.centre_evals_per_cycle.into()))
+        .max(1);
+        self.expansions += 1;
+        self.expand_cycles += cycles;
+        self.expanding = Some(now + cycles);
+        Top::Done
+    }
+
+    /// Issues untested nodes from the top of the stack down. Returns (issued, refused).
+    fn issue(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, bool) {
+        let mut issued = 0;
+        let mut k = self.stack.len();
+        // Look-ahead is bounded like a hardware issue window: only the top entries are seen.
+        let window_end = k.saturating_sub(self.p.issue_window as usize);
+        while issued < self.p.issue_width && self.outstanding < self.p.outstanding && k > window_end
+        {
+            k -= 1;
+            let s = &self.stack[k];
+            if s.state != State::Untested || self.tree.all_done(s.x0, s.y0, s.size) {
+                continue;
             }
-            self.pending.push_back(Box::new(Work {
-                leaf,
-                medium: None,
-                colour: [0; 3],
-            }));
+            if !s.node.as_ref().is_some_and(|n| n.needs_test()) {
+                continue;
+            }
+            let slot = self.next_slot;
+            let node = self.stack[k].node.take().expect("untested node present");
+            let words = node.words();
+            match ctx.push_words(self.links.to_evaluator, Msg::Test { slot, node }, words) {
+                Ok(()) => {
+                    self.stack[k].state = State::InFlight(slot);
+                    self.next_slot += 1;
+                    self.outstanding += 1;
+                    issued += 1;
+                }
+                Err(r) => {
+                    if let Msg::Test { node, .. } = r.item {
+                        self.stack[k].node = Some(node);
+                    }
+                    return (issued > 0, true);
+                }
+            }
         }
-        // Front child on top.
-        while let Some(c) = children.pop() {
-            self.push_slot(c, State::Untested);
+        (issued > 0, false)
+    }
+
+    fn end_of_frame(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+        if self.got_root
+            && !self.eof_sent
+            && self.stack.is_empty()
+            && self.pending.is_empty()
+            && self.expanding.is_none()
+            && self.outstanding == 0
+        {
+            if ctx.push(self.links.to_texture, Msg::EndOfFrame).is_err() {
+                return true;
+            }
+            self.eof_sent = true;
         }
-        self.scratch_children = children;
-        self.scratch_leaves = leaves;
-        Expand::Done
+        false
     }
 }
 
-enum Expand {
+enum Top {
+    /// Discarded a node or started an expansion.
     Done,
-    NotReady,
-    /// The top's children do not fit in the stack.
-    StackFull,
-}
-
-/// Children of an empty node when bound-test culling is off: four xy quarters inside the image.
-fn split_empty(
-    node: &Node,
-    setup: &Setup,
-    keep: impl Fn(u32, u32, u32) -> bool,
-    out: &mut Vec<Node>,
-) {
-    let h = node.size / 2;
-    for (dx, dy) in [(0, 0), (h, 0), (0, h), (h, h)] {
-        let (x0, y0) = (node.x0 + dx, node.y0 + dy);
-        if x0 < setup.width && y0 < setup.height && keep(x0, y0, h) {
-            out.push(Node {
-                x0,
-                y0,
-                size: h,
-                z0: node.z0,
-                z1: node.z1,
-                objs: Vec::new(),
-            });
-        }
-    }
+    /// An expansion is in flight.
+    Busy,
+    /// The top waits for the evaluator, or the stack is empty.
+    Nothing,
+    /// Its results would not fit (leaf buffer or stack).
+    Blocked,
 }
 
 /// Whether square (x0, y0, size), clipped to the image, holds a tile of pipeline `index`.
-#[allow(clippy::too_many_arguments)]
-pub fn owns(
-    index: u32,
-    count: u32,
-    tile: u32,
-    x0: u32,
-    y0: u32,
-    size: u32,
-    w: u32,
-    h: u32,
-) -> bool {
+pub fn owns(share: Share, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bool {
+    let Share { index, count, tile } = share;
     if count == 1 {
         return true;
     }
@@ -326,117 +449,23 @@ pub fn owns(
 
 impl Unit<Msg> for Subdivision<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
-        let mut progress = false;
-        let mut stalled = false;
-        while let Some(m) = ctx.pop(self.links.done) {
-            if let Msg::Done { x, y } = m {
-                self.mark(x, y);
-            }
-            progress = true;
+        let now = ctx.now();
+        self.take_inputs(ctx);
+        self.take_results(ctx);
+        let wrote = self.write_back(now);
+        let (_, leaves_refused) = self.send_leaves(ctx);
+        let top = self.top(now);
+        let (_, issue_refused) = self.issue(ctx);
+        let eof_refused = self.end_of_frame(ctx);
+        if let Some(end) = self.expanding {
+            ctx.wake_at(end);
         }
-        if !self.got_root {
-            if let Some(Msg::Root(node, tested)) = ctx.pop(self.links.from_setup) {
-                self.got_root = true;
-                progress = true;
-                if self.owns(node.x0, node.y0, node.size) {
-                    let state = match tested {
-                        Some(t) => State::Tested(t, false),
-                        None => State::Untested,
-                    };
-                    self.push_slot(*node, state);
-                }
-            }
-        }
-        while let Some(m) = ctx.pop(self.links.from_evaluator) {
-            progress = true;
-            if let Msg::Tested { slot, node, result } = m {
-                self.outstanding -= 1;
-                if let Some(s) = self
-                    .stack
-                    .iter_mut()
-                    .rev()
-                    .find(|s| s.state == State::InFlight(slot))
-                {
-                    s.node = Some(node);
-                    s.state = State::Tested(result, true);
-                }
-            }
-        }
-        // Leaf work out first: expansion waits while any is pending (in order).
-        while let Some(w) = self.pending.pop_front() {
-            match ctx.push(self.links.to_texture, Msg::Work(w)) {
-                Ok(()) => progress = true,
-                Err(r) => {
-                    if let Msg::Work(w) = r.item {
-                        self.pending.push_front(w);
-                    }
-                    stalled = true;
-                    break;
-                }
-            }
-        }
-        for _ in 0..self.nodes_per_cycle {
-            if !self.pending.is_empty() {
-                break;
-            }
-            match self.expand_top() {
-                Expand::Done => progress = true,
-                Expand::NotReady => break,
-                Expand::StackFull => {
-                    stalled = true;
-                    break;
-                }
-            }
-        }
-        // Issue untested nodes from the top of the stack down.
-        let mut issued = 0;
-        let mut k = self.stack.len();
-        // Look-ahead is bounded like a hardware issue window: only the top entries are seen.
-        let window_end = k.saturating_sub(4 * self.max_outstanding as usize + 16);
-        while issued < self.issue_width && self.outstanding < self.max_outstanding && k > window_end
-        {
-            k -= 1;
-            let s = &self.stack[k];
-            if s.state != State::Untested || self.tree.all_done(s.x0, s.y0, s.size) {
-                continue;
-            }
-            if !s.node.as_ref().is_some_and(|n| n.needs_test()) {
-                continue;
-            }
-            let slot = self.next_slot;
-            let node = self.stack[k].node.take().expect("untested node present");
-            match ctx.push(self.links.to_evaluator, Msg::Test { slot, node }) {
-                Ok(()) => {
-                    self.stack[k].state = State::InFlight(slot);
-                    self.next_slot += 1;
-                    self.outstanding += 1;
-                    issued += 1;
-                    progress = true;
-                }
-                Err(r) => {
-                    if let Msg::Test { node, .. } = r.item {
-                        self.stack[k].node = Some(node);
-                    }
-                    stalled = true;
-                    break;
-                }
-            }
-        }
-        if self.got_root
-            && !self.eof_sent
-            && self.stack.is_empty()
-            && self.pending.is_empty()
-            && self.outstanding == 0
-        {
-            match ctx.push(self.links.to_texture, Msg::EndOfFrame) {
-                Ok(()) => {
-                    self.eof_sent = true;
-                    progress = true;
-                }
-                Err(_) => stalled = true,
-            }
-        }
-        super::outcome(progress, stalled, false)
+        outcome(
+            wrote || matches!(top, Top::Done),
+            self.expanding.is_some(),
+            leaves_refused || issue_refused || eof_refused || matches!(top, Top::Blocked),
+            self.eof_sent,
+        )
     }
 
     fn has_work(&self) -> bool {
@@ -444,16 +473,90 @@ impl Unit<Msg> for Subdivision<'_, '_> {
     }
 
     fn describe(&self) -> String {
-        let top = self
-            .stack
-            .last()
-            .map_or("empty".to_string(), |s| format!("{:?}", s.state));
+        let top = self.stack.last().map_or("empty".to_string(), |s| {
+            format!("{:?}, {} words", s.state, s.words)
+        });
         format!(
-            "node stack {}/{} (top {top}; a node needs room for up to 8 children), {} at the evaluator, {} leaves waiting",
+            "node stack {} entries, {}/{} words (top {top}; an expansion needs room for 8 children of the top's size), {} at the evaluator, {} leaves waiting",
             self.stack.len(),
-            self.stack_capacity,
+            self.stack_used,
+            self.p.stack_words,
             self.outstanding,
             self.pending.len()
         )
+    }
+}
+
+impl HwUnit for Subdivision<'_, '_> {
+    const STATS: &'static [StatDesc] = &[
+        stat(
+            "expansions",
+            "nodes",
+            "nodes expanded into children or leaves",
+        ),
+        stat(
+            "coeff_updates",
+            "updates",
+            "child coefficient updates by shifts and adds (10 per quadric of every child)",
+        ),
+        stat(
+            "centre_evals",
+            "evaluations",
+            "free-form evaluations at leaf centres",
+        ),
+        stat(
+            "expand_cycles",
+            "cycles",
+            "cycles the expansion datapath spent (Σ per node of its cost formula)",
+        ),
+        stat(
+            "discards",
+            "nodes",
+            "nodes taken off the stack without expansion (culled by the done-mask or empty)",
+        ),
+        stat("max_stack_words", "words", "largest node-stack occupancy"),
+        stat(
+            "tested_then_culled",
+            "nodes",
+            "nodes the evaluator tested ahead that the done-mask then culled",
+        ),
+    ];
+
+    fn stat_values(&self) -> Vec<u64> {
+        vec![
+            self.expansions,
+            self.counters.coeff_updates,
+            self.counters.centre_evals,
+            self.expand_cycles,
+            self.discards,
+            self.max_stack_words,
+            self.tested_then_culled,
+        ]
+    }
+
+    fn ports(&self) -> Ports {
+        let l = &self.links;
+        Ports {
+            inputs: vec![l.from_setup, l.from_evaluator, l.done],
+            outputs: vec![l.to_evaluator, l.to_texture],
+        }
+    }
+
+    /// Σ per expansion max(1, ⌈updates / coeff_updates_per_cycle⌉ + ⌈evals /
+    /// centre_evals_per_cycle⌉) + one cycle per discard: the top of the stack is serial.
+    fn bound(&self) -> Bound {
+        Bound {
+            work: self.counters.coeff_updates,
+            unit: "coefficient updates",
+            bound_cycles: self.expand_cycles + self.discards,
+        }
+    }
+
+    fn counters(&self) -> Option<&Counters> {
+        Some(&self.counters)
+    }
+
+    fn registry(&self) -> Option<&DatapathRegistry> {
+        Some(&self.reg)
     }
 }

@@ -4,38 +4,51 @@
 //! The values come from the texture datapath (`Setup::sample_media`, the same step the
 //! functional model runs); the cache and memory only decide *when* an item may leave. Which
 //! texels a read touches is worked out from the f64 coordinates: a timing estimate that
-//! cannot change a pixel. Hits and untextured segments bypass address generation, cache and
-//! filter (one cycle) unless the bypass is switched off.
+//! cannot change a pixel.
+//!
+//! Cost model: a textured item occupies the address/filter stage for max(⌈taps /
+//! taps_per_cycle⌉, bank cycles, 1) cycles, where taps are the texels its filters read (1
+//! nearest, 4 bilinear, 8 trilinear per texture read) and bank cycles the most lines it looks
+//! up in one of `cache_banks` banks (line mod banks); it is ready `latency − 1` cycles after
+//! the stage, once every line it needs is filled. A miss waits for a free miss slot (at most
+//! `outstanding_misses` in flight); a hit on a line still being filled waits for that fill.
+//! Items leave in order. Hits and untextured segments go around the stage in one cycle when
+//! `texture_bypass` is on; off, they take the stage for a cycle and the full latency.
 
-use crate::cache::{CacheConfig, TexelCache};
-use crate::msg::{Msg, Work};
+use super::{outcome, stat, Bound, HwUnit, Ports};
+use crate::cache::TexelCache;
+use crate::msg::Msg;
 use std::collections::VecDeque;
-use vv_fixed::NoCount;
+use vv_fixed::DatapathRegistry;
 use vv_pipeline::functional::{Leaf, Setup};
+use vv_pipeline::timing::TextureParams;
 use vv_scene::Filter;
-use vv_sim::{Ctx, FifoId, Tick, Unit};
+use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
 
-/// Texture-unit event counts.
+/// Texture-unit event counts (summed over pipelines in the report's `work`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct TextureStats {
-    /// Texels read by filters (1 nearest, 4 bilinear, 8 trilinear per textured medium).
+    /// Texels read by filters (the taps).
     pub texels_fetched: u64,
     /// Cache line look-ups that hit.
     pub cache_hits: u64,
     /// Cache line look-ups that missed (each one a memory request).
     pub cache_misses: u64,
-    /// Items that went around address generation, cache and filter (hits, untextured).
+    /// Hits on a line whose fill was still in flight (merged into that fill).
+    pub merged_misses: u64,
+    /// Items that went around the texture pipeline (hits, untextured segments).
     pub bypassed: u64,
-    /// Items that went through the texture pipeline.
+    /// Items with texture reads.
     pub textured: u64,
 }
 
 struct Slot {
-    seq: u64,
-    work: Option<Box<Work>>,
-    eof: bool,
-    pending_lines: u32,
+    msg: Option<Msg>,
     ready_at: u64,
+    /// Lines this item still waits for.
+    lines: Vec<u64>,
+    /// Went through the address/filter stage (not bypassed).
+    staged: bool,
 }
 
 pub struct TextureUnit<'s, 'a> {
@@ -44,31 +57,34 @@ pub struct TextureUnit<'s, 'a> {
     output: FifoId,
     mem_req: FifoId,
     mem_resp: FifoId,
-    latency: u64,
-    max_misses: usize,
+    p: TextureParams,
     bypass: bool,
     cache: TexelCache,
     /// Texel address of each texture's level 0 and each level's offset from it.
     bases: Vec<Vec<u64>>,
     queue: VecDeque<Slot>,
-    backlog: VecDeque<(u64, u64)>,
-    outstanding: usize,
-    next_seq: u64,
+    /// Lines missed, not yet requested.
+    backlog: VecDeque<u64>,
+    /// Lines requested and not yet filled.
+    filling: Vec<u64>,
+    /// First cycle the address/filter stage is free.
+    stage_free: u64,
     lines: Vec<u64>,
+    spare: Vec<Vec<u64>>,
+    reg: DatapathRegistry,
     pub stats: TextureStats,
+    stage_cycles: u64,
+    taps: u64,
+    lookups: u64,
 }
 
 impl<'s, 'a> TextureUnit<'s, 'a> {
-    #[allow(clippy::too_many_arguments)]
     pub fn new(
         setup: &'s Setup<'a>,
         input: FifoId,
         output: FifoId,
-        mem_req: FifoId,
-        mem_resp: FifoId,
-        latency: u32,
-        max_misses: u32,
-        cache: &CacheConfig,
+        mem: (FifoId, FifoId),
+        p: TextureParams,
         bypass: bool,
     ) -> Self {
         let mut next = 0u64;
@@ -87,23 +103,29 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
                     .collect()
             })
             .collect();
+        let mut reg = setup.registry.clone();
+        reg.reset();
         TextureUnit {
             setup,
             input,
             output,
-            mem_req,
-            mem_resp,
-            latency: latency as u64,
-            max_misses: max_misses as usize,
+            mem_req: mem.0,
+            mem_resp: mem.1,
+            p,
             bypass,
-            cache: TexelCache::new(cache),
+            cache: TexelCache::new(&setup.arch.cycle.units.cache()),
             bases,
-            queue: VecDeque::new(),
+            queue: VecDeque::with_capacity(p.queue as usize),
             backlog: VecDeque::new(),
-            outstanding: 0,
-            next_seq: 0,
+            filling: Vec::new(),
+            stage_free: 0,
             lines: Vec::new(),
+            spare: Vec::new(),
+            reg,
             stats: TextureStats::default(),
+            stage_cycles: 0,
+            taps: 0,
+            lookups: 0,
         }
     }
 
@@ -172,122 +194,256 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
         }
         texels
     }
+
+    /// Cycles the banked cache needs for `self.lines`: the most lines in one bank.
+    fn bank_cycles(&self) -> u64 {
+        let banks = u64::from(self.p.cache_banks);
+        self.lines
+            .iter()
+            .map(|&l| {
+                self.lines
+                    .iter()
+                    .filter(|&&m| m % banks == l % banks)
+                    .count()
+            })
+            .max()
+            .unwrap_or(0) as u64
+    }
+
+    /// Fills from memory release the items waiting for them.
+    fn take_fills(&mut self, ctx: &mut Ctx<'_, Msg>) {
+        while let Some(m) = ctx.pop(self.mem_resp) {
+            if let Msg::LineResponse { line } = m {
+                if let Some(i) = self.filling.iter().position(|&l| l == line) {
+                    self.filling.swap_remove(i);
+                }
+                for s in self.queue.iter_mut() {
+                    s.lines.retain(|&l| l != line);
+                }
+            }
+        }
+    }
+
+    /// Line requests, while miss slots are free. Returns whether one was refused.
+    fn request(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+        while let Some(&line) = self.backlog.front() {
+            if self.filling.len() >= self.p.outstanding_misses as usize {
+                return false;
+            }
+            if ctx.push(self.mem_req, Msg::LineRequest { line }).is_err() {
+                return true;
+            }
+            self.backlog.pop_front();
+            self.filling.push(line);
+        }
+        false
+    }
+
+    /// In order: the head leaves when its lines are filled and its pipeline time is over.
+    fn send(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+        let now = ctx.now();
+        while let Some(head) = self.queue.front_mut() {
+            if !head.lines.is_empty() || head.ready_at > now {
+                return false;
+            }
+            let msg = head.msg.take().expect("item present");
+            let words = msg.words();
+            if let Err(r) = ctx.push_words(self.output, msg, words) {
+                head.msg = Some(r.item);
+                return true;
+            }
+            let s = self.queue.pop_front().expect("head exists");
+            self.spare.push(s.lines);
+        }
+        false
+    }
+
+    /// Takes the next item in: around the stage, or into it when it is free.
+    fn accept(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+        let now = ctx.now();
+        let mut started = false;
+        while self.queue.len() < self.p.queue as usize {
+            let Some(m) = ctx.peek(self.input) else {
+                break;
+            };
+            let around = match m {
+                Msg::Work(w) => self.bypass && !textured(self.setup, &w.leaf),
+                _ => true,
+            };
+            if !around && self.stage_free > now {
+                break;
+            }
+            let mut m = ctx.pop(self.input).expect("peeked");
+            let mut lines = self.spare.pop().unwrap_or_default();
+            lines.clear();
+            let mut slot_ready = now + 1;
+            let mut staged = false;
+            if let Msg::Work(w) = &mut m {
+                if matches!(w.leaf, Leaf::Segment { .. }) {
+                    w.medium = self.setup.sample_media(&w.leaf, &mut self.reg);
+                }
+                if !around {
+                    let taps = self.footprint(&w.leaf);
+                    let banks = self.bank_cycles();
+                    if taps > 0 {
+                        self.stats.textured += 1;
+                        self.stats.texels_fetched += taps;
+                    }
+                    self.taps += taps;
+                    self.lookups += self.lines.len() as u64;
+                    for i in 0..self.lines.len() {
+                        let line = self.lines[i];
+                        let filling = self.filling.contains(&line) || self.backlog.contains(&line);
+                        if self.cache.access(line) {
+                            if filling {
+                                self.stats.merged_misses += 1;
+                                lines.push(line);
+                            } else {
+                                self.stats.cache_hits += 1;
+                            }
+                        } else if filling {
+                            // Evicted while its fill is still in flight: wait for that fill.
+                            self.stats.merged_misses += 1;
+                            lines.push(line);
+                        } else {
+                            self.stats.cache_misses += 1;
+                            self.backlog.push_back(line);
+                            lines.push(line);
+                        }
+                    }
+                    let occ = taps
+                        .div_ceil(self.p.taps_per_cycle.into())
+                        .max(banks)
+                        .max(1);
+                    self.stage_free = now + occ;
+                    self.stage_cycles += occ;
+                    slot_ready = now + occ - 1 + u64::from(self.p.latency);
+                    staged = true;
+                    started = true;
+                } else {
+                    self.stats.bypassed += 1;
+                }
+            }
+            self.queue.push_back(Slot {
+                msg: Some(m),
+                ready_at: slot_ready,
+                lines,
+                staged,
+            });
+        }
+        started
+    }
+}
+
+/// Whether a leaf reads a texture (a segment with a textured medium).
+fn textured(setup: &Setup<'_>, leaf: &Leaf) -> bool {
+    match leaf {
+        Leaf::Segment { media, .. } => setup.textures_of(media).next().is_some(),
+        Leaf::Hit { .. } => false,
+    }
 }
 
 impl Unit<Msg> for TextureUnit<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
+        self.take_fills(ctx);
+        let req_refused = self.request(ctx);
+        let out_refused = self.send(ctx);
+        let started = self.accept(ctx);
+        let req_refused = req_refused || self.request(ctx);
         let now = ctx.now();
-        let mut progress = false;
-        let mut stalled = false;
-        let mut wait = false;
-        while let Some(m) = ctx.pop(self.mem_resp) {
-            progress = true;
-            if let Msg::LineResponse { seq } = m {
-                self.outstanding -= 1;
-                if let Some(s) = self.queue.iter_mut().find(|s| s.seq == seq) {
-                    s.pending_lines -= 1;
-                }
+        // Busy while the stage, a miss or a staged item is in flight; bypassed items are
+        // not the texture pipeline's work.
+        let mut in_flight =
+            self.stage_free > now || !self.filling.is_empty() || !self.backlog.is_empty();
+        for s in &self.queue {
+            if s.ready_at > now {
+                ctx.wake_at(s.ready_at);
             }
+            in_flight |= s.staged && (s.ready_at > now || !s.lines.is_empty());
         }
-        while let Some(&(seq, line)) = self.backlog.front() {
-            if ctx
-                .push(self.mem_req, Msg::LineRequest { seq, line })
-                .is_err()
-            {
-                stalled = true;
-                break;
-            }
-            self.backlog.pop_front();
-            self.outstanding += 1;
-            progress = true;
+        if self.stage_free > now {
+            ctx.wake_at(self.stage_free);
         }
-        // In order: the head leaves when its lines are back and its pipeline time is over.
-        while let Some(head) = self.queue.front() {
-            if head.pending_lines > 0 {
-                break;
-            }
-            if head.ready_at > now {
-                ctx.wake_at(head.ready_at);
-                wait = true;
-                break;
-            }
-            let mut slot = self.queue.pop_front().expect("head exists");
-            let msg = if slot.eof {
-                Msg::EndOfFrame
-            } else {
-                Msg::Work(slot.work.take().expect("work present"))
-            };
-            match ctx.push(self.output, msg) {
-                Ok(()) => progress = true,
-                Err(r) => {
-                    match r.item {
-                        Msg::Work(w) => slot.work = Some(w),
-                        _ => slot.eof = true,
-                    }
-                    self.queue.push_front(slot);
-                    stalled = true;
-                    break;
-                }
-            }
-        }
-        let room = self.queue.len() < self.latency as usize + self.max_misses;
-        if room && self.outstanding + self.backlog.len() < self.max_misses {
-            if let Some(m) = ctx.pop(self.input) {
-                progress = true;
-                let seq = self.next_seq;
-                self.next_seq += 1;
-                let mut slot = Slot {
-                    seq,
-                    work: None,
-                    eof: false,
-                    pending_lines: 0,
-                    ready_at: now + 1,
-                };
-                match m {
-                    Msg::Work(mut w) => {
-                        if matches!(w.leaf, Leaf::Segment { .. }) {
-                            w.medium = self.setup.sample_media(&w.leaf, &mut NoCount);
-                        }
-                        let texels = self.footprint(&w.leaf);
-                        if texels > 0 {
-                            self.stats.textured += 1;
-                            self.stats.texels_fetched += texels;
-                            for i in 0..self.lines.len() {
-                                let line = self.lines[i];
-                                if self.cache.access(line) {
-                                    self.stats.cache_hits += 1;
-                                } else {
-                                    self.stats.cache_misses += 1;
-                                    self.backlog.push_back((seq, line));
-                                    slot.pending_lines += 1;
-                                }
-                            }
-                            slot.ready_at = now + self.latency;
-                        } else if self.bypass {
-                            self.stats.bypassed += 1;
-                        } else {
-                            slot.ready_at = now + self.latency;
-                        }
-                        slot.work = Some(w);
-                    }
-                    _ => slot.eof = true,
-                }
-                self.queue.push_back(slot);
-            }
-        }
-        super::outcome(progress, stalled, wait)
+        outcome(started, in_flight, out_refused || req_refused, false)
     }
 
     fn has_work(&self) -> bool {
-        !self.queue.is_empty() || !self.backlog.is_empty() || self.outstanding > 0
+        !self.queue.is_empty() || !self.backlog.is_empty() || !self.filling.is_empty()
     }
 
     fn describe(&self) -> String {
         format!(
             "{} item(s) queued, {} line(s) at memory, {} to request",
             self.queue.len(),
-            self.outstanding,
+            self.filling.len(),
             self.backlog.len()
         )
+    }
+}
+
+impl HwUnit for TextureUnit<'_, '_> {
+    const STATS: &'static [StatDesc] = &[
+        stat("textured", "items", "items with texture reads"),
+        stat(
+            "bypassed",
+            "items",
+            "hits and untextured segments that went around the texture pipeline",
+        ),
+        stat(
+            "taps",
+            "texels",
+            "texels read by the filters (1 nearest, 4 bilinear, 8 trilinear per read)",
+        ),
+        stat("lookups", "lines", "cache line look-ups"),
+        stat("cache_hits", "lines", "look-ups that hit a filled line"),
+        stat(
+            "cache_misses",
+            "lines",
+            "look-ups that missed (each one a memory request)",
+        ),
+        stat(
+            "merged_misses",
+            "lines",
+            "look-ups that hit a line whose fill was in flight (they wait for it)",
+        ),
+        stat(
+            "stage_cycles",
+            "cycles",
+            "cycles of the address/filter stage (Σ per item of its cost formula)",
+        ),
+    ];
+
+    fn stat_values(&self) -> Vec<u64> {
+        let s = &self.stats;
+        vec![
+            s.textured,
+            s.bypassed,
+            self.taps,
+            self.lookups,
+            s.cache_hits,
+            s.cache_misses,
+            s.merged_misses,
+            self.stage_cycles,
+        ]
+    }
+
+    fn ports(&self) -> Ports {
+        Ports {
+            inputs: vec![self.input, self.mem_resp],
+            outputs: vec![self.output, self.mem_req],
+        }
+    }
+
+    /// Σ per staged item max(⌈taps / taps_per_cycle⌉, bank cycles, 1): the stage is serial.
+    fn bound(&self) -> Bound {
+        Bound {
+            work: self.taps,
+            unit: "taps",
+            bound_cycles: self.stage_cycles,
+        }
+    }
+
+    fn registry(&self) -> Option<&DatapathRegistry> {
+        Some(&self.reg)
     }
 }
