@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use vv_scene::{Frame, Scene};
 
 /// Every shipped scene.
-pub const SCENES: [&str; 7] = [
+pub const SCENES: [&str; 8] = [
     "sphere",
     "quadrics",
     "freeform",
@@ -15,6 +15,7 @@ pub const SCENES: [&str; 7] = [
     "figure4",
     "figure4-untextured",
     "fog",
+    "offscreen",
 ];
 
 /// The repository root.

@@ -110,7 +110,6 @@ pub(crate) fn run(
         height: h,
         pixels: w as u64 * h as u64,
         cycle: creport,
-        fixed_point: fixed.summary(),
         error: ErrorReport {
             fixed_vs_float: error_between(&float.image, &fixed.image),
             float_vs_truth: truth
@@ -122,6 +121,7 @@ pub(crate) fn run(
         models: Models {
             float: float.counters.clone(),
             fixed: fixed.counters.clone(),
+            fixed_point: fixed.summary(),
             truth: truth.as_ref().map(|t| t.counters.clone()),
         },
         host: Host {
@@ -166,7 +166,7 @@ pub(crate) fn run(
     let e = report.error.fixed_vs_float;
     println!(
         "fixed↔float  PSNR {:.2} dB, max {}, SSIM {:.4}; {} overflows",
-        e.psnr_db, e.max_abs, e.ssim, report.fixed_point.overflows
+        e.psnr_db, e.max_abs, e.ssim, report.cycle.fixed_point.overflows
     );
     if let Some(e) = report.error.float_vs_truth {
         println!(

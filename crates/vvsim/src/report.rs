@@ -25,8 +25,8 @@ pub(crate) struct RunReport {
     pub(crate) height: u32,
     pub(crate) pixels: u64,
     #[serde(flatten)]
+    /// Includes `fixed_point`: the events the cycle model's own units counted.
     pub(crate) cycle: vv_cycle::report::CycleReport,
-    pub(crate) fixed_point: vv_pipeline::functional::FixedPointSummary,
     pub(crate) error: ErrorReport,
     /// The cycle model's image equals the bit-true functional model's, bit for bit.
     pub(crate) bit_exact_vs_functional: bool,
@@ -39,6 +39,8 @@ pub(crate) struct RunReport {
 pub(crate) struct Models {
     pub(crate) float: vv_ref::Counters,
     pub(crate) fixed: vv_ref::Counters,
+    /// The bit-true functional model's own fixed-point events.
+    pub(crate) fixed_point: vv_pipeline::functional::FixedPointSummary,
     pub(crate) truth: Option<vv_truth::Counters>,
 }
 
@@ -114,7 +116,7 @@ pub(crate) fn markdown(r: &RunReport) -> String {
     let _ = writeln!(
         m,
         "| fixed-point overflows | {} ({} saturations, {} wraps) |",
-        r.fixed_point.overflows, r.fixed_point.saturations, r.fixed_point.wraps
+        c.fixed_point.overflows, c.fixed_point.saturations, c.fixed_point.wraps
     );
     let _ = writeln!(
         m,
