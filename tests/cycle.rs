@@ -22,6 +22,8 @@ struct Out {
     /// Per unit: busy, stalled, starved, idle.
     units: Vec<[u64; 4]>,
     names: Vec<String>,
+    /// Frame-buffer bytes read and written.
+    fb_bytes: u64,
 }
 
 fn cycle(s: &Scene, a: &ArchConfig) -> Out {
@@ -43,6 +45,8 @@ fn cycle(s: &Scene, a: &ArchConfig) -> Out {
             })
             .collect(),
         names: r.stats.units.iter().map(|u| u.name.clone()).collect(),
+        fb_bytes: r.units["memory"].stats["fb_read_bytes"]
+            + r.units["memory"].stats["fb_write_bytes"],
     }
 }
 
@@ -401,6 +405,24 @@ fn statistics_move_when_they_should() {
         on.cycles
     );
     assert_eq!(small.image, on.image);
+    // A smaller on-chip frame buffer writes tiles back and reads them again: more memory
+    // traffic, more cycles, the same image.
+    let mut a = base.clone();
+    a.cycle.units.accumulator.tile_buffer_tiles = 2;
+    let small_fb = cycle(&fig, &a);
+    assert!(
+        small_fb.cycles > on.cycles,
+        "{} vs {}",
+        small_fb.cycles,
+        on.cycles
+    );
+    assert!(
+        small_fb.fb_bytes > on.fb_bytes,
+        "{} vs {}",
+        small_fb.fb_bytes,
+        on.fb_bytes
+    );
+    assert_eq!(small_fb.image, on.image);
     // A slow done-mask feedback lets more work for finished pixels through: dropped in
     // flight at the accumulator, never in the image.
     let fog = scene("fog", 48);

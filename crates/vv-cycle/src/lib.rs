@@ -191,6 +191,8 @@ struct PipeLinks {
     done: FifoId,
     mem_req: FifoId,
     mem_resp: FifoId,
+    fb_req: FifoId,
+    fb_resp: FifoId,
 }
 
 impl PipeLinks {
@@ -207,17 +209,10 @@ impl PipeLinks {
             done: link(e, f("accumulator->subdivision(done)"), l.done_feedback)?,
             mem_req: link(e, f("texture->memory"), l.memory_request)?,
             mem_resp: link(e, f("memory->texture"), l.memory_response)?,
+            fb_req: link(e, f("accumulator->memory"), l.accumulator_to_memory)?,
+            fb_resp: link(e, f("memory->accumulator"), l.memory_to_accumulator)?,
         })
     }
-}
-
-/// Pixels of the frame that pipeline `share.index` owns.
-fn own_pixels(share: Share, setup: &Setup<'_>) -> u64 {
-    let (w, h) = (setup.width, setup.height);
-    (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .filter(|&(x, y)| subdivision::owns(share, x, y, 1, w, h))
-        .count() as u64
 }
 
 /// Runs the cycle model for the frame prepared in `setup` (its arch's `cycle` section).
@@ -279,15 +274,29 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
         add(&mut e, name("texture"), Hw::Texture(Box::new(tex)))?;
         let sh = Shader::new(setup, l.to_shader, l.to_acc, u.shader);
         add(&mut e, name("shader"), Hw::Shader(sh))?;
-        let own = own_pixels(share, setup);
-        let acc = Accumulator::new(setup, l.to_acc, l.done, u.accumulator, own);
+        let acc_links = units::accumulator::Links {
+            input: l.to_acc,
+            done: l.done,
+            mem_req: l.fb_req,
+            mem_resp: l.fb_resp,
+        };
+        let acc = Accumulator::new(setup, acc_links, u.accumulator, share);
         add(&mut e, name("accumulator"), Hw::Accumulator(Box::new(acc)))?;
     }
     // Phase 3: the shared memory.
     let line_bytes = u.texture.cache_line_texels * u.texture.texel_bytes;
+    // Requesters: every texture unit, then every accumulator.
     let mem = Memory::new(
-        pipes.iter().map(|p| p.mem_req).collect(),
-        pipes.iter().map(|p| p.mem_resp).collect(),
+        pipes
+            .iter()
+            .map(|p| p.mem_req)
+            .chain(pipes.iter().map(|p| p.fb_req))
+            .collect(),
+        pipes
+            .iter()
+            .map(|p| p.mem_resp)
+            .chain(pipes.iter().map(|p| p.fb_resp))
+            .collect(),
         u.memory,
         line_bytes,
     );

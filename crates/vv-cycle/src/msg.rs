@@ -61,6 +61,10 @@ pub enum Msg {
     LineRequest { line: u64 },
     /// Memory → texture unit: `line` is filled.
     LineResponse { line: u64 },
+    /// Accumulator → memory: read or write `bytes` of frame-buffer tile `tile`.
+    FbRequest { tile: u32, bytes: u32, write: bool },
+    /// Memory → accumulator: the read data, or the write's acknowledgement.
+    FbResponse { tile: u32, write: bool },
 }
 
 impl Msg {
@@ -70,9 +74,8 @@ impl Msg {
             Msg::Root(n) | Msg::Test { node: n, .. } | Msg::Tested { node: n, .. } => n.words(),
             Msg::Work(w) => work_words(w),
             Msg::EndOfFrame | Msg::Done { .. } | Msg::LineRequest { .. } => 1,
-            // The fill's data moves on the memory's bus (its bytes per cycle); the link
-            // carries the tag.
-            Msg::LineResponse { .. } => 1,
+            // Data moves on the memory's bus (its bytes per cycle); the links carry tags.
+            Msg::LineResponse { .. } | Msg::FbRequest { .. } | Msg::FbResponse { .. } => 1,
         }
     }
 }

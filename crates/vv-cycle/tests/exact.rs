@@ -149,7 +149,7 @@ mod random_architectures {
             tex_lat in 1u32..8, taps in 1u32..9, banks in 1u32..5, misses in 1u32..6,
             ways_log in 0u32..3, mem_lat in 1u32..300, mem_bw in 1u32..80, in_flight in 1u32..20,
             shader in 1u32..10, per_hit in 1u32..3, acc_lat in 1u32..6, fwd in any::<bool>(),
-            links in prop::collection::vec(link(), 9),
+            links in prop::collection::vec(link(), 11), fb_tiles in 1u32..6,
             which in 0usize..3, bypass in any::<bool>(), culling in any::<bool>(),
             bound_culling in any::<bool>(),
         ) {
@@ -179,6 +179,7 @@ mod random_architectures {
             u.shader.cycles_per_hit = per_hit;
             u.accumulator.latency = acc_lat;
             u.accumulator.forwarding = fwd;
+            u.accumulator.tile_buffer_tiles = fb_tiles;
             c.skips.texture_bypass = bypass;
             c.skips.setup_culling = culling;
             c.skips.bound_test_culling = bound_culling;
@@ -188,6 +189,7 @@ mod random_architectures {
                 &mut l.evaluator_to_subdivision, &mut l.subdivision_to_texture,
                 &mut l.texture_to_shader, &mut l.shader_to_accumulator,
                 &mut l.done_feedback, &mut l.memory_request, &mut l.memory_response,
+                &mut l.accumulator_to_memory, &mut l.memory_to_accumulator,
             ].into_iter().zip(&links) {
                 *slot = *v;
             }

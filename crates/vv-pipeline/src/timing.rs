@@ -181,11 +181,18 @@ params! {
         done_buffer: u32 = 64, 1..=M;
         /// Pixels resolved (C + background·T) and written out per cycle at frame end.
         resolve_pixels_per_cycle: u32 = 4, 1..=M;
+        /// Frame-buffer tiles (tile_size² pixels each) held on chip; touching another evicts
+        /// the least recently used one to memory, and a tile evicted before is read back.
+        tile_buffer_tiles: u32 = 64, 1..=M;
+        /// Bytes of one pixel's accumulator state (C and T) in memory.
+        pixel_state_bytes: u32 = 8, 1..=64;
+        /// Bytes of one resolved pixel written to the frame buffer.
+        pixel_out_bytes: u32 = 4, 1..=64;
     }
 }
 
 params! {
-    /// Texture memory shared by every pipeline.
+    /// The memory shared by every pipeline: texture lines and frame-buffer tiles.
     pub struct MemoryParams {
         /// Cycles from a request's acceptance to its data.
         latency: u32 = 100, 1..=65536;
@@ -313,6 +320,10 @@ pub struct LinksConfig {
     pub memory_request: LinkConfig,
     /// Texture memory → texture unit (line fills).
     pub memory_response: LinkConfig,
+    /// Accumulator → memory (frame-buffer tile reads and writes).
+    pub accumulator_to_memory: LinkConfig,
+    /// Memory → accumulator (tile data, write acknowledgements).
+    pub memory_to_accumulator: LinkConfig,
 }
 
 impl Default for LinksConfig {
@@ -327,13 +338,15 @@ impl Default for LinksConfig {
             done_feedback: link(32, 2, 1),
             memory_request: link(16, 1, 1),
             memory_response: link(16, 1, 1),
+            accumulator_to_memory: link(16, 1, 1),
+            memory_to_accumulator: link(16, 1, 1),
         }
     }
 }
 
 impl LinksConfig {
     /// Every link with its field name.
-    pub fn all(&self) -> [(&'static str, LinkConfig); 9] {
+    pub fn all(&self) -> [(&'static str, LinkConfig); 11] {
         [
             ("setup_to_subdivision", self.setup_to_subdivision),
             ("subdivision_to_evaluator", self.subdivision_to_evaluator),
@@ -344,6 +357,8 @@ impl LinksConfig {
             ("done_feedback", self.done_feedback),
             ("memory_request", self.memory_request),
             ("memory_response", self.memory_response),
+            ("accumulator_to_memory", self.accumulator_to_memory),
+            ("memory_to_accumulator", self.memory_to_accumulator),
         ]
     }
 }

@@ -1,15 +1,26 @@
 //! The opacity accumulator: eqs. (3.1) and (4) through the accumulator datapath, ε
-//! termination, the done messages back to the subdivision stage, and the frame-buffer resolve
-//! at frame end. Work for a pixel that is already done is dropped and counted: the feedback
-//! path has latency, so some always arrives.
+//! termination, the done messages back to the subdivision stage, the on-chip frame-buffer
+//! tile buffer backed by memory, and the resolve through it at frame end. Work for a pixel
+//! that is already done is dropped and counted: the feedback path has latency, so some
+//! always arrives.
 //!
 //! Cost: one item enters the `latency`-stage pipeline per cycle, in order. An item reads its
 //! pixel's T, which the previous item of the same pixel writes at the end of the pipeline:
 //! without forwarding it enters `latency` cycles after that one (the read-after-write
 //! hazard; the common case in depth-first order), with forwarding one cycle after. The done
-//! message of an ε-terminated pixel leaves when its T is written. At frame end, after the
-//! pipeline drains, the resolve takes ⌈own pixels / resolve_pixels_per_cycle⌉ cycles.
+//! message of an ε-terminated pixel leaves when its T is written.
+//!
+//! Frame buffer: pixel states live in tiles of `tile_size`² pixels, `tile_buffer_tiles` of
+//! them on chip (LRU). An item whose tile is not on chip waits: the least recently used tile
+//! is written back (tile pixels × `pixel_state_bytes`), and the tile is read back from memory
+//! if it was written back before (a tile touched for the first time starts on chip, T = 1,
+//! C = 0). At frame end, after the pipeline drains, every own tile is resolved at
+//! `resolve_pixels_per_cycle` (on-chip tiles first, then the written-back ones read again)
+//! and written out (tile pixels × `pixel_out_bytes`); the frame ends when memory has
+//! acknowledged the last write. The done flags are on chip (a bit per pixel). The tile buffer
+//! decides only when; the pixel values are the datapath's, kept for the whole frame.
 
+use super::subdivision::{owns, Share};
 use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::msg::Msg;
 use std::collections::VecDeque;
@@ -20,11 +31,33 @@ use vv_pipeline::timing::AccumulatorParams;
 use vv_ref::Counters;
 use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TileState {
+    /// Never touched: its pixels are T = 1, C = 0.
+    Untouched,
+    /// On chip (and when, for LRU).
+    Resident,
+    /// Being read back from memory.
+    Loading,
+    /// Written back to memory.
+    InMemory,
+    /// Resolved and written out (frame end).
+    Resolved,
+}
+
+/// The links of the accumulator.
+pub struct Links {
+    pub input: FifoId,
+    pub done: FifoId,
+    pub mem_req: FifoId,
+    pub mem_resp: FifoId,
+}
+
 pub struct Accumulator<'s, 'a> {
     setup: &'s Setup<'a>,
-    input: FifoId,
-    done_out: FifoId,
+    links: Links,
     p: AccumulatorParams,
+    share: Share,
     /// Every pixel of the frame (a pipeline only ever touches its own tiles' pixels).
     pub pixels: Vec<Pixel>,
     pub done: Vec<bool>,
@@ -34,11 +67,23 @@ pub struct Accumulator<'s, 'a> {
     entered: u64,
     /// Done messages: (ready cycle, x, y).
     outgoing: VecDeque<(u64, u32, u32)>,
-    own_pixels: u64,
-    /// The resolve's end cycle once the frame's last item is in.
-    resolve_end: Option<u64>,
-    /// The resolve has ended: done for the frame.
+    // The tile buffer.
+    tiles_x: u32,
+    state: Vec<TileState>,
+    /// Per tile, its last use (LRU) while on chip or loading.
+    stamp: Vec<u64>,
+    on_chip: Vec<u32>,
+    clock: u64,
+    to_mem: VecDeque<Msg>,
+    writes_pending: u64,
+    /// Tiles being read back.
+    loading: u32,
+    /// Frame end: the own tiles in resolve order, the next one, pixels of it done.
+    resolve: Option<(Vec<u32>, usize, u64)>,
+    /// Resolve may start at this cycle (the pipeline has drained).
+    resolve_from: u64,
     resolved: bool,
+    own_pixels: u64,
     pub counters: Counters,
     reg: DatapathRegistry,
     /// Segments and hits that arrived for pixels already done.
@@ -50,31 +95,44 @@ pub struct Accumulator<'s, 'a> {
     pub order_violations: u64,
     segments: u64,
     items: u64,
+    tiles_allocated: u64,
+    tile_loads: u64,
+    tile_writebacks: u64,
 }
 
 impl<'s, 'a> Accumulator<'s, 'a> {
-    pub fn new(
-        setup: &'s Setup<'a>,
-        input: FifoId,
-        done_out: FifoId,
-        p: AccumulatorParams,
-        own_pixels: u64,
-    ) -> Self {
+    pub fn new(setup: &'s Setup<'a>, links: Links, p: AccumulatorParams, share: Share) -> Self {
         let mut reg = setup.registry.clone();
         reg.reset();
+        let (w, h) = (setup.width, setup.height);
+        let tiles_x = w.div_ceil(share.tile);
+        let tiles = (tiles_x * h.div_ceil(share.tile)) as usize;
+        let own_pixels = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| owns(share, x, y, 1, w, h))
+            .count() as u64;
         Accumulator {
             setup,
-            input,
-            done_out,
+            links,
             p,
+            share,
             pixels: vec![setup.pixel_state(); setup.pixels()],
             done: vec![false; setup.pixels()],
             last_entry: vec![0; setup.pixels()],
             entered: 0,
             outgoing: VecDeque::with_capacity(p.done_buffer as usize),
-            own_pixels,
-            resolve_end: None,
+            tiles_x,
+            state: vec![TileState::Untouched; tiles],
+            stamp: vec![0; tiles],
+            on_chip: Vec::with_capacity(p.tile_buffer_tiles as usize),
+            clock: 0,
+            to_mem: VecDeque::new(),
+            writes_pending: 0,
+            loading: 0,
+            resolve: None,
+            resolve_from: 0,
             resolved: false,
+            own_pixels,
             counters: Counters::default(),
             reg,
             dropped_in_flight: 0,
@@ -82,6 +140,9 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             order_violations: 0,
             segments: 0,
             items: 0,
+            tiles_allocated: 0,
+            tile_loads: 0,
+            tile_writebacks: 0,
         }
     }
 
@@ -94,45 +155,149 @@ impl<'s, 'a> Accumulator<'s, 'a> {
         }
     }
 
-    fn send_done(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+    fn tile_of(&self, pixel: usize) -> u32 {
+        let (x, y) = (
+            pixel as u32 % self.setup.width,
+            pixel as u32 / self.setup.width,
+        );
+        (y / self.share.tile) * self.tiles_x + x / self.share.tile
+    }
+
+    /// Pixels of tile `t` inside the image.
+    fn tile_pixels(&self, t: u32) -> u64 {
+        let s = self.share.tile;
+        let (x0, y0) = ((t % self.tiles_x) * s, (t / self.tiles_x) * s);
+        let w = (x0 + s).min(self.setup.width) - x0;
+        let h = (y0 + s).min(self.setup.height) - y0;
+        u64::from(w * h)
+    }
+
+    fn request(&mut self, tile: u32, per_pixel: u32, write: bool) {
+        let bytes = (self.tile_pixels(tile) * u64::from(per_pixel)).min(u32::MAX as u64) as u32;
+        self.to_mem.push_back(Msg::FbRequest { tile, bytes, write });
+        if write {
+            self.writes_pending += 1;
+        }
+    }
+
+    /// Makes room on chip for one more tile: the least recently used is written back.
+    fn make_room(&mut self) {
+        if self.on_chip.len() < self.p.tile_buffer_tiles as usize {
+            return;
+        }
+        let (i, &victim) = self
+            .on_chip
+            .iter()
+            .enumerate()
+            .filter(|(_, &t)| self.state[t as usize] == TileState::Resident)
+            .min_by_key(|(_, &t)| self.stamp[t as usize])
+            .expect("a full buffer holds a resident tile (one miss at a time)");
+        self.on_chip.swap_remove(i);
+        self.state[victim as usize] = TileState::InMemory;
+        self.tile_writebacks += 1;
+        self.request(victim, self.p.pixel_state_bytes, true);
+    }
+
+    /// Whether tile `t` is on chip; if not, starts bringing it (returns false).
+    fn bring(&mut self, t: u32) -> bool {
+        if self.state[t as usize] == TileState::Loading {
+            return false;
+        }
+        self.clock += 1;
+        match self.state[t as usize] {
+            TileState::Resident => {
+                self.stamp[t as usize] = self.clock;
+                true
+            }
+            TileState::Untouched => {
+                self.make_room();
+                self.on_chip.push(t);
+                self.state[t as usize] = TileState::Resident;
+                self.stamp[t as usize] = self.clock;
+                self.tiles_allocated += 1;
+                true
+            }
+            TileState::InMemory => {
+                self.make_room();
+                self.on_chip.push(t);
+                self.state[t as usize] = TileState::Loading;
+                self.loading += 1;
+                self.stamp[t as usize] = self.clock;
+                self.tile_loads += 1;
+                self.request(t, self.p.pixel_state_bytes, false);
+                false
+            }
+            // No item comes after the frame's end; a tile being loaded was handled above.
+            TileState::Resolved | TileState::Loading => false,
+        }
+    }
+
+    /// Memory answers: tiles read back, writes acknowledged.
+    fn take_memory(&mut self, ctx: &mut Ctx<'_, Msg>) {
+        while let Some(m) = ctx.pop(self.links.mem_resp) {
+            if let Msg::FbResponse { tile, write } = m {
+                if write {
+                    self.writes_pending -= 1;
+                } else {
+                    self.state[tile as usize] = TileState::Resident;
+                    self.loading -= 1;
+                }
+            }
+        }
+    }
+
+    /// Sends done messages and memory requests. Returns whether one was refused.
+    fn send(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
         let now = ctx.now();
+        let mut refused = false;
         while let Some(&(ready, x, y)) = self.outgoing.front() {
             if ready > now {
-                return false;
+                break;
             }
-            if ctx.push(self.done_out, Msg::Done { x, y }).is_err() {
-                return true;
+            if ctx.push(self.links.done, Msg::Done { x, y }).is_err() {
+                refused = true;
+                break;
             }
             self.outgoing.pop_front();
         }
-        false
+        while let Some(m) = self.to_mem.pop_front() {
+            if let Err(r) = ctx.push(self.links.mem_req, m) {
+                self.to_mem.push_front(r.item);
+                refused = true;
+                break;
+            }
+        }
+        refused
     }
 
-    /// The first cycle the head item may enter (None: nothing to take).
-    fn entry_cycle(&mut self, ctx: &mut Ctx<'_, Msg>) -> Option<u64> {
-        let pixel = match ctx.peek(self.input)? {
-            Msg::Work(w) => Some(w.leaf.pixel()),
-            _ => None,
+    /// Takes one item into the pipeline. Returns (took or changed state, cycle to wait for).
+    fn accept(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, Option<u64>) {
+        let now = ctx.now();
+        if self.resolve.is_some() || self.outgoing.len() >= self.p.done_buffer as usize {
+            return (false, None);
+        }
+        let pixel = match ctx.peek(self.links.input) {
+            None => return (false, None),
+            Some(Msg::Work(w)) => Some(w.leaf.pixel()),
+            Some(_) => None,
         };
-        let after_last = self.entered;
         let hazard = pixel.map_or(0, |i| match self.last_entry[i] {
             0 => 0,
             e => e - 1 + self.gap(),
         });
-        Some(after_last.max(hazard))
-    }
-
-    /// Takes one item into the pipeline. Returns whether it did.
-    fn accept(&mut self, ctx: &mut Ctx<'_, Msg>) -> Option<u64> {
-        let now = ctx.now();
-        if self.resolve_end.is_some() || self.outgoing.len() >= self.p.done_buffer as usize {
-            return None;
-        }
-        let at = self.entry_cycle(ctx)?;
+        let at = self.entered.max(hazard);
         if at > now {
-            return Some(at);
+            return (false, Some(at));
         }
-        let m = ctx.pop(self.input).expect("peeked");
+        if let Some(i) = pixel.filter(|&i| !self.done[i]) {
+            let t = self.tile_of(i);
+            let before = self.state[t as usize];
+            if !self.bring(t) {
+                // Waiting for the tile (a state change only when the load started now).
+                return (before == TileState::InMemory, None);
+            }
+        }
+        let m = ctx.pop(self.links.input).expect("peeked");
         self.entered = now + 1;
         let lat = u64::from(self.p.latency);
         match m {
@@ -150,7 +315,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                 self.depth_reached[i] = self.depth_reached[i].max(end);
                 if self.done[i] {
                     self.dropped_in_flight += 1;
-                    return None;
+                    return (true, None);
                 }
                 match w.leaf {
                     Leaf::Segment { .. } => {
@@ -178,26 +343,88 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                 }
             }
             Msg::EndOfFrame => {
-                // The resolve starts once the pipeline has drained.
-                let drained = now.max(self.entered - 1 + lat);
-                let cycles = self
-                    .own_pixels
-                    .div_ceil(self.p.resolve_pixels_per_cycle.into());
-                self.resolve_end = Some(drained + cycles);
+                // The resolve starts once the pipeline has drained: on-chip tiles first,
+                // then untouched ones, then those written back.
+                let rank = |s: TileState| match s {
+                    TileState::Resident => 0,
+                    TileState::Untouched => 1,
+                    _ => 2,
+                };
+                let mut order: Vec<u32> = (0..self.state.len() as u32)
+                    .filter(|&t| self.owns_tile(t))
+                    .collect();
+                order.sort_by_key(|&t| rank(self.state[t as usize]));
+                self.resolve = Some((order, 0, 0));
+                self.resolve_from = now + lat;
             }
             _ => {}
         }
-        None
+        (true, None)
+    }
+
+    fn owns_tile(&self, t: u32) -> bool {
+        let s = self.share.tile;
+        let (x0, y0) = ((t % self.tiles_x) * s, (t / self.tiles_x) * s);
+        owns(self.share, x0, y0, 1, self.setup.width, self.setup.height)
+    }
+
+    /// One cycle of the resolve. Returns whether it did work.
+    fn resolve_step(&mut self, now: u64) -> bool {
+        if now < self.resolve_from || self.resolved {
+            return false;
+        }
+        let Some((order, mut next, mut done_px)) = self.resolve.take() else {
+            return false;
+        };
+        let mut work = false;
+        // Read written-back tiles ahead, as room on chip allows (resolved tiles free it).
+        for &t in &order[next..] {
+            if self.on_chip.len() >= self.p.tile_buffer_tiles as usize {
+                break;
+            }
+            if self.state[t as usize] == TileState::InMemory {
+                self.on_chip.push(t);
+                self.state[t as usize] = TileState::Loading;
+                self.loading += 1;
+                self.tile_loads += 1;
+                self.request(t, self.p.pixel_state_bytes, false);
+                work = true;
+            }
+        }
+        if let Some(&t) = order.get(next) {
+            if matches!(
+                self.state[t as usize],
+                TileState::Resident | TileState::Untouched
+            ) {
+                let px = self.tile_pixels(t);
+                done_px = (done_px + u64::from(self.p.resolve_pixels_per_cycle)).min(px);
+                work = true;
+                if done_px == px {
+                    if let Some(i) = self.on_chip.iter().position(|&c| c == t) {
+                        self.on_chip.swap_remove(i);
+                    }
+                    self.state[t as usize] = TileState::Resolved;
+                    self.request(t, self.p.pixel_out_bytes, true);
+                    next += 1;
+                    done_px = 0;
+                }
+            }
+        } else if self.to_mem.is_empty() && self.writes_pending == 0 {
+            self.resolved = true;
+            work = true;
+        }
+        self.resolve = Some((order, next, done_px));
+        work
     }
 }
 
 impl Unit<Msg> for Accumulator<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
         let now = ctx.now();
-        let stalled = self.send_done(ctx);
-        let before = self.entered;
-        let wait = self.accept(ctx);
-        let took = self.entered != before;
+        self.take_memory(ctx);
+        let (took, wait) = self.accept(ctx);
+        let resolving = self.resolve_step(now);
+        let stalled = self.send(ctx);
         if let Some(at) = wait {
             ctx.wake_at(at);
         }
@@ -207,24 +434,20 @@ impl Unit<Msg> for Accumulator<'_, '_> {
         if in_flight {
             ctx.wake_at(pipe_end);
         }
+        if self.resolve.is_some() && !self.resolved && now < self.resolve_from {
+            ctx.wake_at(self.resolve_from);
+            in_flight = true;
+        }
         if let Some(&(r, ..)) = self.outgoing.front() {
             if r > now {
                 ctx.wake_at(r);
                 in_flight = true;
             }
         }
-        let mut ended = false;
-        if let Some(end) = self.resolve_end {
-            if end > now {
-                ctx.wake_at(end);
-                in_flight = true;
-            } else if !self.resolved {
-                self.resolved = true;
-                ended = true;
-            }
-        }
+        // Tiles on their way to or from memory are work in flight.
+        in_flight |= self.writes_pending > 0 || self.loading > 0;
         let finished = self.resolved && self.outgoing.is_empty();
-        outcome(took || ended, in_flight, stalled, finished)
+        outcome(took || resolving, in_flight, stalled, finished)
     }
 
     fn has_work(&self) -> bool {
@@ -233,10 +456,12 @@ impl Unit<Msg> for Accumulator<'_, '_> {
 
     fn describe(&self) -> String {
         format!(
-            "{} done message(s) waiting{}",
+            "{} done message(s) waiting, {} tile(s) on chip, {} write(s) unacknowledged{}",
             self.outgoing.len(),
-            match self.resolve_end {
-                Some(n) => format!(", resolve ends at cycle {n}"),
+            self.on_chip.len(),
+            self.writes_pending,
+            match &self.resolve {
+                Some((o, n, _)) => format!(", resolving tile {n} of {}", o.len()),
                 None => String::new(),
             }
         )
@@ -245,16 +470,8 @@ impl Unit<Msg> for Accumulator<'_, '_> {
 
 impl HwUnit for Accumulator<'_, '_> {
     const STATS: &'static [StatDesc] = &[
-        stat(
-            "items",
-            "items",
-            "segments and hits that entered the pipeline",
-        ),
-        stat(
-            "segments",
-            "segments",
-            "segments accumulated (eqs. 3.1 and 4)",
-        ),
+        stat("items", "items", "segments and hits that entered the pipeline"),
+        stat("segments", "segments", "segments accumulated (eqs. 3.1 and 4)"),
         stat(
             "dropped_in_flight",
             "items",
@@ -266,6 +483,21 @@ impl HwUnit for Accumulator<'_, '_> {
             "items in front of one already accumulated for their pixel (must be 0)",
         ),
         stat("resolved_pixels", "pixels", "pixels resolved at frame end"),
+        stat(
+            "tiles_allocated",
+            "tiles",
+            "frame-buffer tiles started on chip at their first touch",
+        ),
+        stat(
+            "tile_loads",
+            "tiles",
+            "frame-buffer tiles read back from memory (touched again, or resolved, after a write-back)",
+        ),
+        stat(
+            "tile_writebacks",
+            "tiles",
+            "frame-buffer tiles evicted to memory to make room on chip",
+        ),
     ];
 
     fn stat_values(&self) -> Vec<u64> {
@@ -275,13 +507,17 @@ impl HwUnit for Accumulator<'_, '_> {
             self.dropped_in_flight,
             self.order_violations,
             self.own_pixels,
+            self.tiles_allocated,
+            self.tile_loads,
+            self.tile_writebacks,
         ]
     }
 
     fn ports(&self) -> Ports {
+        let l = &self.links;
         Ports {
-            inputs: vec![self.input],
-            outputs: vec![self.done_out],
+            inputs: vec![l.input, l.mem_resp],
+            outputs: vec![l.done, l.mem_req],
         }
     }
 

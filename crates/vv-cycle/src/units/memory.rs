@@ -1,10 +1,11 @@
-//! Texture memory shared by every pipeline: one data bus of `bytes_per_cycle`, a fixed
-//! access latency, at most `max_in_flight` requests accepted and not yet returned. Requests
-//! are taken round robin over the pipelines, one per pipeline in turn; each line's bytes
-//! take the next free bus slots (slot time = cycle · bytes_per_cycle + byte), and its fill
-//! is ready `latency` cycles after the cycle of its last byte. Fills return in order per
-//! pipeline; a full response link holds that pipeline's fills back (and, through
-//! `max_in_flight`, the whole memory).
+//! The memory shared by every pipeline's texture unit (line fills) and accumulator (frame-
+//! buffer tiles): one data bus of `bytes_per_cycle`, a fixed access latency, at most
+//! `max_in_flight` requests accepted and not yet answered. Requests are taken round robin over
+//! the requesters, one per requester in turn; each request's bytes take the next free bus
+//! slots (slot time = cycle · bytes_per_cycle + byte), and its answer (a fill, read data, a
+//! write's acknowledgement) is ready `latency` cycles after the cycle of its last byte.
+//! Answers return in order per requester; a full response link holds that requester's back
+//! (and, through `max_in_flight`, the whole memory).
 
 use super::{outcome, serve, stat, Bound, HwUnit, Ports};
 use crate::msg::Msg;
@@ -17,14 +18,16 @@ pub struct Memory {
     responses: Vec<FifoId>,
     p: MemoryParams,
     line_bytes: u64,
-    /// Per pipeline: fills in flight or waiting for the link (ready cycle, line).
-    returning: Vec<VecDeque<(u64, u64)>>,
+    /// Per requester: answers in flight or waiting for the link (ready cycle, answer).
+    returning: Vec<VecDeque<(u64, Msg)>>,
     in_flight: u32,
     bus_free: u64,
     next: usize,
-    /// Lines served.
+    /// Line requests served.
     pub served: u64,
     bytes: u64,
+    fb_reads: u64,
+    fb_writes: u64,
 }
 
 impl Memory {
@@ -46,26 +49,26 @@ impl Memory {
             next: 0,
             served: 0,
             bytes: 0,
+            fb_reads: 0,
+            fb_writes: 0,
         }
     }
 
-    /// Returns ready fills. Returns (sent, refused).
+    /// Returns ready answers. Returns (sent, refused).
     fn respond(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, bool) {
         let now = ctx.now();
         let (mut sent, mut refused) = (false, false);
         for (p, q) in self.returning.iter_mut().enumerate() {
-            while let Some(&(ready, line)) = q.front() {
-                if ready > now {
+            while let Some((ready, _)) = q.front() {
+                if *ready > now {
                     break;
                 }
-                if ctx
-                    .push(self.responses[p], Msg::LineResponse { line })
-                    .is_err()
-                {
+                let (r, m) = q.pop_front().expect("front exists");
+                if let Err(back) = ctx.push(self.responses[p], m) {
+                    q.push_front((r, back.item));
                     refused = true;
                     break;
                 }
-                q.pop_front();
                 self.in_flight -= 1;
                 sent = true;
             }
@@ -86,17 +89,30 @@ impl Memory {
         {
             let p = self.next;
             self.next = (self.next + 1) % n;
-            let Some(Msg::LineRequest { line }) = ctx.pop(self.requests[p]) else {
-                idle_rounds += 1;
-                continue;
+            let (bytes, answer) = match ctx.pop(self.requests[p]) {
+                Some(Msg::LineRequest { line }) => {
+                    self.served += 1;
+                    (self.line_bytes, Msg::LineResponse { line })
+                }
+                Some(Msg::FbRequest { tile, bytes, write }) => {
+                    if write {
+                        self.fb_writes += u64::from(bytes);
+                    } else {
+                        self.fb_reads += u64::from(bytes);
+                    }
+                    (u64::from(bytes), Msg::FbResponse { tile, write })
+                }
+                _ => {
+                    idle_rounds += 1;
+                    continue;
+                }
             };
             idle_rounds = 0;
-            let (free, last) = serve(self.bus_free, now, rate, self.line_bytes);
+            let (free, last) = serve(self.bus_free, now, rate, bytes);
             self.bus_free = free;
-            self.returning[p].push_back((last + u64::from(self.p.latency), line));
+            self.returning[p].push_back((last + u64::from(self.p.latency), answer));
             self.in_flight += 1;
-            self.served += 1;
-            self.bytes += self.line_bytes;
+            self.bytes += bytes;
             took = true;
         }
         took
@@ -124,7 +140,7 @@ impl Unit<Msg> for Memory {
         let computing = self
             .returning
             .iter()
-            .any(|q| q.iter().any(|&(r, _)| r > now));
+            .any(|q| q.iter().any(|(r, _)| *r > now));
         outcome(took, computing, refused, false)
     }
 
@@ -142,12 +158,22 @@ impl Unit<Msg> for Memory {
 
 impl HwUnit for Memory {
     const STATS: &'static [StatDesc] = &[
-        stat("lines", "lines", "line requests served"),
+        stat("lines", "lines", "texture line requests served"),
+        stat(
+            "fb_read_bytes",
+            "bytes",
+            "frame-buffer bytes read (tiles brought back on chip)",
+        ),
+        stat(
+            "fb_write_bytes",
+            "bytes",
+            "frame-buffer bytes written (tiles evicted, resolved pixels)",
+        ),
         stat("bytes", "bytes", "bytes moved on the data bus"),
     ];
 
     fn stat_values(&self) -> Vec<u64> {
-        vec![self.served, self.bytes]
+        vec![self.served, self.fb_reads, self.fb_writes, self.bytes]
     }
 
     fn ports(&self) -> Ports {
