@@ -39,8 +39,13 @@ fn baseline_is_visually_lossless_and_narrow_is_not() {
         if pn < pb - 6.0 {
             worse += 1;
         }
-        // Same traversal: the baseline does the golden model's work within a few percent.
-        let (tg, tb) = (g.counters.tests as f64, b.counters.tests as f64);
+        // Same traversal: the baseline does the golden model's work within a few percent
+        // (the golden model has no setup unit, so compare without its view-volume culling).
+        let mut unculled = base.clone();
+        unculled.cycle.skips.setup_culling = false;
+        let bu = fixed(&s, &unculled);
+        assert!(bu.image == b.image, "{name}: setup culling changed the baseline image");
+        let (tg, tb) = (g.counters.tests as f64, bu.counters.tests as f64);
         assert!(
             (tb - tg).abs() <= 0.05 * tg + 50.0,
             "{name}: tests {tb} vs {tg}"
