@@ -11,6 +11,7 @@ mod failure;
 mod io;
 mod load;
 mod report;
+mod simulate;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;

@@ -1,0 +1,146 @@
+//! One design point: every model on one resolved scene and architecture, and its report,
+//! without writing or printing anything. `vvsim run` writes and prints what this returns;
+//! `vvsim sweep` calls it once per point.
+
+use crate::failure::sim_failure;
+use crate::report::{error_between, ErrorReport, Host, Models, RunReport};
+use crate::Fail;
+use serde::Serialize;
+use std::time::Instant;
+use vv_pipeline::ArchConfig;
+use vv_scene::{Frame, Scene};
+use vv_truth::TruthConfig;
+
+/// The ground truth of a point: not run, run here, or given (a sweep's cache: the truth does
+/// not depend on the architecture).
+#[allow(dead_code)] // Given: the sweep's truth cache (vvsim sweep)
+pub(crate) enum Truth<'a> {
+    None,
+    Compute,
+    /// An already computed truth and the seconds it took.
+    Given(&'a vv_truth::Render, f64),
+}
+
+/// What one point's inputs are, resolved.
+pub(crate) struct PointInputs<'a> {
+    pub(crate) scene: &'a Scene,
+    /// The scene's name in the report.
+    pub(crate) scene_name: String,
+    /// The architecture with every override applied and validated.
+    pub(crate) arch: &'a ArchConfig,
+    /// The architecture's name in the report.
+    pub(crate) arch_name: String,
+    /// The `--set` options as given (already applied to `arch`).
+    pub(crate) overrides: &'a [String],
+    pub(crate) truth: Truth<'a>,
+}
+
+/// Everything one point computed.
+pub(crate) struct Simulated {
+    pub(crate) report: RunReport,
+    /// The cycle model's image and per-pixel cost.
+    pub(crate) image: Frame,
+    pub(crate) cost: Vec<u32>,
+    pub(crate) fixed: Frame,
+    pub(crate) float: Frame,
+    /// The truth computed here (a given truth is not repeated).
+    pub(crate) truth: Option<Frame>,
+    /// `config.ron`: the resolved configuration.
+    pub(crate) config_ron: String,
+}
+
+/// Runs the cycle, bit-true, float golden and (per `truth`) ground-truth models. A deadlock is
+/// exit code 3 and an engine error exit code 4 (`failure::sim_failure`); a cycle image that is
+/// not bit exact is returned (`report.bit_exact_vs_functional`), for the caller to write and
+/// then refuse (`failure::check_bit_exact`).
+pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
+    let (scene, arch) = (p.scene, p.arch);
+    let cfg = arch.algorithm;
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let start = Instant::now();
+    let t0 = Instant::now();
+    let mut reg = vv_fixed::DatapathRegistry::new();
+    let setup = vv_pipeline::functional::Setup::new(scene, arch, &mut reg)?;
+    let cycle = vv_cycle::run(&setup).map_err(sim_failure)?;
+    let cycle_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let fixed = vv_pipeline::render(scene, arch)?;
+    let fixed_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let float = vv_ref::render(scene, &cfg);
+    let float_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let computed = matches!(p.truth, Truth::Compute)
+        .then(|| vv_truth::render(scene, &TruthConfig::default()));
+    let computed_s = t0.elapsed().as_secs_f64();
+    let (truth, truth_s): (Option<&vv_truth::Render>, Option<f64>) = match p.truth {
+        Truth::None => (None, None),
+        Truth::Compute => (computed.as_ref(), Some(computed_s)),
+        Truth::Given(t, s) => (Some(t), Some(s)),
+    };
+    #[derive(Serialize)]
+    struct Resolved<'a> {
+        scene: &'a vv_scene::SceneDef,
+        /// The architecture with every override (`--set` and the algorithm flags) applied.
+        arch: &'a ArchConfig,
+        /// The `--set` options, as given (already applied to `arch`).
+        overrides: &'a [String],
+        truth: TruthConfig,
+    }
+    let config_ron = ron::ser::to_string_pretty(
+        &Resolved {
+            scene: &scene.def,
+            arch,
+            overrides: p.overrides,
+            truth: TruthConfig::default(),
+        },
+        ron::ser::PrettyConfig::default(),
+    )?;
+    let creport = vv_cycle::report::CycleReport::new(
+        &cycle,
+        &arch.cycle,
+        cfg.early_termination,
+        cfg.uniform_segments,
+    );
+    let simulated_s = cycle.cycles as f64 / (arch.cycle.clock_mhz * 1e6);
+    let report = RunReport {
+        scene: p.scene_name,
+        arch: p.arch_name,
+        overrides: p.overrides.to_vec(),
+        width: w,
+        height: h,
+        pixels: w as u64 * h as u64,
+        cycle: creport,
+        error: ErrorReport {
+            fixed_vs_float: error_between(&float.image, &fixed.image),
+            float_vs_truth: truth.map(|t| error_between(&t.image, &float.image)),
+            cycle_vs_float: error_between(&float.image, &cycle.image),
+        },
+        bit_exact_vs_functional: cycle.image == fixed.image,
+        models: Models {
+            float: float.counters.clone(),
+            fixed: fixed.counters.clone(),
+            fixed_point: fixed.summary(),
+            truth: truth.map(|t| t.counters.clone()),
+        },
+        host: Host {
+            wall_s: start.elapsed().as_secs_f64(),
+            cycle_s,
+            fixed_s,
+            float_s,
+            truth_s,
+            cycles_per_s: cycle.cycles as f64 / cycle_s.max(1e-9),
+            slowdown: cycle_s / simulated_s.max(1e-12),
+        },
+    };
+    let truth = computed.map(|t| t.image);
+    Ok(Simulated {
+        report,
+        image: cycle.image,
+        cost: cycle.cost,
+        fixed: fixed.image,
+        float: float.image,
+        truth,
+        config_ron,
+    })
+}
