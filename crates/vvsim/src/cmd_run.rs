@@ -52,7 +52,11 @@ pub(crate) fn run(
         arch: &arch,
         arch_name,
         overrides: &arch_args.set,
-        truth: if no_truth { Truth::None } else { Truth::Compute },
+        truth: if no_truth {
+            Truth::None
+        } else {
+            Truth::Compute
+        },
     })?;
     sim.image.write_png(&out.join("image.png"))?;
     write_cost_map(&out.join("cost.png"), &sim.cost, w, h)?;

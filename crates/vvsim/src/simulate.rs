@@ -70,8 +70,8 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
     let float = vv_ref::render(scene, &cfg);
     let float_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let computed = matches!(p.truth, Truth::Compute)
-        .then(|| vv_truth::render(scene, &TruthConfig::default()));
+    let computed =
+        matches!(p.truth, Truth::Compute).then(|| vv_truth::render(scene, &TruthConfig::default()));
     let computed_s = t0.elapsed().as_secs_f64();
     let (truth, truth_s): (Option<&vv_truth::Render>, Option<f64>) = match p.truth {
         Truth::None => (None, None),
