@@ -44,7 +44,10 @@ fn baseline_is_visually_lossless_and_narrow_is_not() {
         let mut unculled = base.clone();
         unculled.cycle.skips.setup_culling = false;
         let bu = fixed(&s, &unculled);
-        assert!(bu.image == b.image, "{name}: setup culling changed the baseline image");
+        assert!(
+            bu.image == b.image,
+            "{name}: setup culling changed the baseline image"
+        );
         let (tg, tb) = (g.counters.tests as f64, bu.counters.tests as f64);
         assert!(
             (tb - tg).abs() <= 0.05 * tg + 50.0,

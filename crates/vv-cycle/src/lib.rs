@@ -17,17 +17,19 @@
 pub mod cache;
 pub mod msg;
 pub mod report;
+pub mod share;
 pub mod units;
 
 use msg::Msg;
 use serde::Serialize;
+use share::Share;
 use std::collections::BTreeMap;
 use units::accumulator::Accumulator;
 use units::evaluator::Evaluator;
 use units::memory::Memory;
 use units::setup::SetupUnit;
 use units::shader::Shader;
-use units::subdivision::{self, Share, Subdivision};
+use units::subdivision::{self, Subdivision};
 use units::texture::{TextureStats, TextureUnit};
 use units::{Bound, HwUnit, Ports};
 use vv_fixed::{DatapathRegistry, DatapathReport};
@@ -193,6 +195,7 @@ struct PipeLinks {
     mem_resp: FifoId,
     fb_req: FifoId,
     fb_resp: FifoId,
+    tile_req: FifoId,
 }
 
 impl PipeLinks {
@@ -209,6 +212,7 @@ impl PipeLinks {
             done: link(e, f("accumulator->subdivision(done)"), l.done_feedback)?,
             mem_req: link(e, f("texture->memory"), l.memory_request)?,
             mem_resp: link(e, f("memory->texture"), l.memory_response)?,
+            tile_req: link(e, f("subdivision->setup(tile)"), l.tile_request)?,
             fb_req: link(e, f("accumulator->memory"), l.accumulator_to_memory)?,
             fb_resp: link(e, f("memory->accumulator"), l.memory_to_accumulator)?,
         })
@@ -217,6 +221,15 @@ impl PipeLinks {
 
 /// Runs the cycle model for the frame prepared in `setup` (its arch's `cycle` section).
 pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
+    run_with(setup, &mut [])
+}
+
+/// [`run`] with observers attached to the engine (read-only: the same cycles, statistics
+/// and image as without them); each gets the events it asks for, in the order given.
+pub fn run_with(
+    setup: &Setup<'_>,
+    observers: &mut [&mut dyn vv_sim::Observer<Msg>],
+) -> Result<CycleRun, SimError> {
     let cfg = setup.arch.cycle;
     let u = cfg.units;
     let mut e: Engine<Msg, Hw<'_, '_>> = Engine::new(EngineConfig {
@@ -234,17 +247,17 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
         .collect::<Result<Vec<_>, _>>()?;
     // Phase 2: units.
     let roots = pipes.iter().map(|p| p.from_setup).collect();
-    add(
-        &mut e,
-        "setup",
-        Hw::Setup(SetupUnit::new(setup, roots, u.setup)),
-    )?;
+    let requests = pipes.iter().map(|p| p.tile_req).collect();
+    let su = SetupUnit::new(setup, roots, requests, u.setup);
+    add(&mut e, "setup", Hw::Setup(su))?;
     for (i, l) in pipes.iter().enumerate() {
         let name = |n: &str| format!("p{i}.{n}");
         let share = Share {
             index: i as u32,
             count: cfg.pipelines,
             tile: cfg.tile_size,
+            mapping: cfg.mapping,
+            current: None,
         };
         let links = subdivision::Links {
             from_setup: l.from_setup,
@@ -252,6 +265,7 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
             from_evaluator: l.from_eval,
             to_texture: l.to_tex,
             done: l.done,
+            tile_request: l.tile_req,
         };
         let sub = Subdivision::new(
             setup,
@@ -301,7 +315,15 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
         line_bytes,
     );
     add(&mut e, "memory", Hw::Memory(mem))?;
-    let cycles = e.run()?;
+    let cycles = if observers.is_empty() {
+        e.run()?
+    } else {
+        e.run_observed(&mut vv_sim::Fanout::new(
+            observers
+                .iter_mut()
+                .map(|o| &mut **o as &mut dyn vv_sim::Observer<Msg>),
+        ))?
+    };
     Ok(collect(setup, e, cycles))
 }
 
@@ -310,7 +332,6 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
 /// frame.
 fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleRun {
     let stats = e.stats();
-    let cfg = setup.arch.cycle;
     let mut work = Work::default();
     let mut image = Frame::new(setup.width, setup.height);
     let mut cost = vec![0u32; setup.pixels()];
@@ -371,18 +392,9 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
     for y in 0..setup.height {
         for x in 0..setup.width {
             let k = (y * setup.width + x) as usize;
-            let i = (0..cfg.pipelines)
-                .find(|&i| {
-                    let share = Share {
-                        index: i,
-                        count: cfg.pipelines,
-                        tile: cfg.tile_size,
-                    };
-                    subdivision::owns(share, x, y, 1, setup.width, setup.height)
-                })
-                .unwrap_or(0);
+            let i = accs.iter().position(|a| a.owns_pixel(k)).unwrap_or(0);
             // The accumulators' resolve, counted with the run's events.
-            image.rgb[k] = setup.resolve(&accs[i as usize].pixels[k], &mut reg);
+            image.rgb[k] = setup.resolve(&accs[i].pixels[k], &mut reg);
         }
     }
     CycleRun {

@@ -41,8 +41,16 @@ pub fn work_words(w: &Work) -> u32 {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Msg {
-    /// Setup → subdivision: the root node (objects culled at setup left out).
-    Root(Box<Node>),
+    /// Setup → subdivision: the root node (objects culled at setup left out) and, under the
+    /// dynamic mapping, the tile to walk it for.
+    Root { node: Box<Node>, tile: Option<u32> },
+    /// Subdivision → setup: the next tile, please (dynamic mapping).
+    TileRequest,
+    /// Setup → subdivision: every tile has been handed out.
+    NoMoreTiles,
+    /// Subdivision → texture → shader → accumulator: the leaves that follow are tile `tile`'s
+    /// (dynamic mapping: the accumulator learns which tiles it resolves).
+    TileStart { tile: u32 },
     /// Subdivision → evaluator: a node to test, tagged with its stack slot.
     Test { slot: u64, node: Box<Node> },
     /// Evaluator → subdivision: the tested node and its classes.
@@ -71,9 +79,17 @@ impl Msg {
     /// Words this item takes on a link.
     pub fn words(&self) -> u32 {
         match self {
-            Msg::Root(n) | Msg::Test { node: n, .. } | Msg::Tested { node: n, .. } => n.words(),
+            // The tile of a root travels in the header's tag word.
+            Msg::Root { node: n, .. } | Msg::Test { node: n, .. } | Msg::Tested { node: n, .. } => {
+                n.words()
+            }
             Msg::Work(w) => work_words(w),
-            Msg::EndOfFrame | Msg::Done { .. } | Msg::LineRequest { .. } => 1,
+            Msg::EndOfFrame
+            | Msg::Done { .. }
+            | Msg::LineRequest { .. }
+            | Msg::TileRequest
+            | Msg::NoMoreTiles
+            | Msg::TileStart { .. } => 1,
             // Data moves on the memory's bus (its bytes per cycle); the links carry tags.
             Msg::LineResponse { .. } | Msg::FbRequest { .. } | Msg::FbResponse { .. } => 1,
         }

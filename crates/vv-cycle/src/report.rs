@@ -75,6 +75,9 @@ pub struct CycleReport {
     /// Frames per second at `clock_mhz`.
     pub fps: f64,
     pub pipelines: u32,
+    /// Per pipeline, the cycle its subdivision stage sent its end of frame: how evenly the
+    /// tile-to-pipeline mapping shared the work.
+    pub pipeline_finish: Vec<u64>,
     /// The largest bound over the units (cycles), and cycles ÷ that bound.
     pub bound: Bottleneck,
     pub cycles_over_bound: f64,
@@ -218,7 +221,16 @@ impl CycleReport {
                 &[("unit_ticks_saved", naive.saturating_sub(s.unit_ticks))],
             ),
         );
+        let pipeline_finish = (0..cfg.pipelines)
+            .map(|i| {
+                units
+                    .get(&format!("p{i}.subdivision"))
+                    .and_then(|u| u.stats.get("finished_at").copied())
+                    .unwrap_or(0)
+            })
+            .collect();
         CycleReport {
+            pipeline_finish,
             cycles: run.cycles,
             clock_mhz: cfg.clock_mhz,
             fps: cfg.clock_mhz * 1e6 / cycles as f64,

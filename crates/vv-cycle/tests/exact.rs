@@ -123,10 +123,42 @@ fn cycle_model_counts_its_own_fixed_point_events() {
     );
 }
 
+#[test]
+fn every_mapping_is_bit_exact_and_dynamic_balances_many_pipelines() {
+    use vv_pipeline::timing::Mapping;
+    let s = scene("figure4", 64);
+    let mut a = arch("baseline");
+    let f = vv_pipeline::render(&s, &a).unwrap();
+    let mut cycles = Vec::new();
+    for mapping in [
+        Mapping::Diagonal,
+        Mapping::Morton,
+        Mapping::Hashed,
+        Mapping::Dynamic,
+    ] {
+        for p in [1, 3, 8] {
+            a.cycle.mapping = mapping;
+            a.cycle.pipelines = p;
+            a.cycle.tile_size = 8;
+            let r = cycle(&s, &a);
+            check(&format!("{mapping:?} x {p}"), &r, &f);
+            if p == 8 {
+                cycles.push((mapping, r.cycles));
+            }
+        }
+    }
+    eprintln!("8 pipelines: {cycles:?}");
+    // Handing tiles out at run time keeps every pipeline busy until the queue is empty: on
+    // 8 pipelines it beats the diagonal interleave, whose longest diagonal sets the frame.
+    let diag = cycles[0].1;
+    let dynamic = cycles[3].1;
+    assert!(dynamic < diag, "dynamic {dynamic} vs diagonal {diag}");
+}
+
 mod random_architectures {
     use super::*;
     use proptest::prelude::*;
-    use vv_pipeline::timing::LinkConfig;
+    use vv_pipeline::timing::{LinkConfig, Mapping};
 
     fn link() -> impl Strategy<Value = LinkConfig> {
         (1u32..200, 1u32..6, 1u32..40).prop_map(|(capacity, latency, width)| LinkConfig {
@@ -149,7 +181,8 @@ mod random_architectures {
             tex_lat in 1u32..8, taps in 1u32..9, banks in 1u32..5, misses in 1u32..6,
             ways_log in 0u32..3, mem_lat in 1u32..300, mem_bw in 1u32..80, in_flight in 1u32..20,
             shader in 1u32..10, per_hit in 1u32..3, acc_lat in 1u32..6, fwd in any::<bool>(),
-            links in prop::collection::vec(link(), 11), fb_tiles in 1u32..6,
+            links in prop::collection::vec(link(), 12), fb_tiles in 1u32..6, mapping in 0usize..4,
+            dispatch in 1u32..6,
             which in 0usize..3, bypass in any::<bool>(), culling in any::<bool>(),
             bound_culling in any::<bool>(),
         ) {
@@ -159,6 +192,8 @@ mod random_architectures {
             let c = &mut a.cycle;
             c.pipelines = pipelines;
             c.tile_size = 1 << tile_log;
+            c.mapping = [Mapping::Diagonal, Mapping::Morton, Mapping::Hashed, Mapping::Dynamic][mapping];
+            c.units.setup.dispatch_cycles_per_tile = dispatch;
             let u = &mut c.units;
             u.evaluator.lanes = lanes;
             u.evaluator.latency = ev_lat;
@@ -189,6 +224,7 @@ mod random_architectures {
                 &mut l.evaluator_to_subdivision, &mut l.subdivision_to_texture,
                 &mut l.texture_to_shader, &mut l.shader_to_accumulator,
                 &mut l.done_feedback, &mut l.memory_request, &mut l.memory_response,
+                &mut l.tile_request,
                 &mut l.accumulator_to_memory, &mut l.memory_to_accumulator,
             ].into_iter().zip(&links) {
                 *slot = *v;

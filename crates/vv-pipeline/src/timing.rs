@@ -93,6 +93,8 @@ params! {
         transform_cycles_per_object: u32 = 16, 1..=M;
         /// Cycles of the view-volume test of one object (setup culling on only).
         cull_cycles_per_object: u32 = 2, 1..=M;
+        /// Cycles to hand out one tile under the dynamic mapping (the shared tile queue).
+        dispatch_cycles_per_tile: u32 = 4, 1..=M;
     }
 }
 
@@ -320,6 +322,8 @@ pub struct LinksConfig {
     pub memory_request: LinkConfig,
     /// Texture memory → texture unit (line fills).
     pub memory_response: LinkConfig,
+    /// Subdivision → setup: the request for the next tile (dynamic mapping).
+    pub tile_request: LinkConfig,
     /// Accumulator → memory (frame-buffer tile reads and writes).
     pub accumulator_to_memory: LinkConfig,
     /// Memory → accumulator (tile data, write acknowledgements).
@@ -338,6 +342,7 @@ impl Default for LinksConfig {
             done_feedback: link(32, 2, 1),
             memory_request: link(16, 1, 1),
             memory_response: link(16, 1, 1),
+            tile_request: link(4, 1, 1),
             accumulator_to_memory: link(16, 1, 1),
             memory_to_accumulator: link(16, 1, 1),
         }
@@ -346,7 +351,7 @@ impl Default for LinksConfig {
 
 impl LinksConfig {
     /// Every link with its field name.
-    pub fn all(&self) -> [(&'static str, LinkConfig); 11] {
+    pub fn all(&self) -> [(&'static str, LinkConfig); 12] {
         [
             ("setup_to_subdivision", self.setup_to_subdivision),
             ("subdivision_to_evaluator", self.subdivision_to_evaluator),
@@ -357,10 +362,26 @@ impl LinksConfig {
             ("done_feedback", self.done_feedback),
             ("memory_request", self.memory_request),
             ("memory_response", self.memory_response),
+            ("tile_request", self.tile_request),
             ("accumulator_to_memory", self.accumulator_to_memory),
             ("memory_to_accumulator", self.memory_to_accumulator),
         ]
     }
+}
+
+/// How tiles are given to pipelines.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mapping {
+    /// Tile (tx, ty) to pipeline (tx + ty) mod P.
+    #[default]
+    Diagonal,
+    /// The Morton (Z-order) index of the tile mod P.
+    Morton,
+    /// A fixed integer hash of (tx, ty) mod P.
+    Hashed,
+    /// A pipeline that finishes a tile asks the setup unit for the next one, in raster
+    /// order (`units.setup.dispatch_cycles_per_tile` each, plus the links' latency).
+    Dynamic,
 }
 
 /// Each skip can be switched off to measure what it saves. (ε termination and uniform
@@ -400,8 +421,11 @@ pub struct CycleConfig {
     pub clock_mhz: f64,
     /// Pipelines sharing the screen (tiles interleaved among them) and the texture memory.
     pub pipelines: u32,
-    /// Tile side in pixels (a power of two); tile (tx, ty) belongs to pipeline (tx + ty) mod P.
+    /// Tile side in pixels (a power of two).
     pub tile_size: u32,
+    /// Which pipeline works on which tile.
+    #[serde(default)]
+    pub mapping: Mapping,
     #[serde(default)]
     pub units: UnitsConfig,
     #[serde(default)]
@@ -419,6 +443,7 @@ impl Default for CycleConfig {
             clock_mhz: 500.0,
             pipelines: 1,
             tile_size: 16,
+            mapping: Mapping::Diagonal,
             units: UnitsConfig::default(),
             links: LinksConfig::default(),
             skips: SkipsConfig::default(),

@@ -86,6 +86,15 @@ pub(crate) fn markdown(r: &RunReport) -> String {
     let _ = writeln!(m, "| clock | {} MHz |", c.clock_mhz);
     let _ = writeln!(m, "| frames per second | {:.1} |", c.fps);
     let _ = writeln!(m, "| pipelines | {} |", c.pipelines);
+    if let (Some(lo), Some(hi)) = (
+        c.pipeline_finish.iter().min(),
+        c.pipeline_finish.iter().max(),
+    ) {
+        let _ = writeln!(
+            m,
+            "| pipelines finish between | cycle {lo} and cycle {hi} |"
+        );
+    }
     let _ = writeln!(
         m,
         "| bottleneck (highest work bound) | {}: {} cycles of {}, {:.1}% occupied |",

@@ -20,9 +20,9 @@
 //! acknowledged the last write. The done flags are on chip (a bit per pixel). The tile buffer
 //! decides only when; the pixel values are the datapath's, kept for the whole frame.
 
-use super::subdivision::{owns, Share};
 use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::msg::Msg;
+use crate::share::{owns, Mapping, Share};
 use std::collections::VecDeque;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::datapath::accumulator::Pixel;
@@ -84,6 +84,8 @@ pub struct Accumulator<'s, 'a> {
     resolve_from: u64,
     resolved: bool,
     own_pixels: u64,
+    /// Dynamic mapping: the tiles this pipeline was given (from the tile markers).
+    assigned: Vec<u32>,
     pub counters: Counters,
     reg: DatapathRegistry,
     /// Segments and hits that arrived for pixels already done.
@@ -132,7 +134,12 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             resolve: None,
             resolve_from: 0,
             resolved: false,
-            own_pixels,
+            own_pixels: if share.mapping == Mapping::Dynamic {
+                0
+            } else {
+                own_pixels
+            },
+            assigned: Vec::new(),
             counters: Counters::default(),
             reg,
             dropped_in_flight: 0,
@@ -342,6 +349,10 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     }
                 }
             }
+            Msg::TileStart { tile } => {
+                self.assigned.push(tile);
+                self.own_pixels += self.tile_pixels(tile);
+            }
             Msg::EndOfFrame => {
                 // The resolve starts once the pipeline has drained: on-chip tiles first,
                 // then untouched ones, then those written back.
@@ -363,6 +374,9 @@ impl<'s, 'a> Accumulator<'s, 'a> {
     }
 
     fn owns_tile(&self, t: u32) -> bool {
+        if self.share.mapping == Mapping::Dynamic {
+            return self.assigned.contains(&t);
+        }
         let s = self.share.tile;
         let (x0, y0) = ((t % self.tiles_x) * s, (t / self.tiles_x) * s);
         owns(self.share, x0, y0, 1, self.setup.width, self.setup.height)
@@ -415,6 +429,13 @@ impl<'s, 'a> Accumulator<'s, 'a> {
         }
         self.resolve = Some((order, next, done_px));
         work
+    }
+}
+
+impl Accumulator<'_, '_> {
+    /// Whether pixel `k`'s final value is this pipeline's.
+    pub fn owns_pixel(&self, k: usize) -> bool {
+        self.owns_tile(self.tile_of(k))
     }
 }
 

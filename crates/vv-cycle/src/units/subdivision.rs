@@ -15,7 +15,9 @@
 //! take (8 × the node's words; 2 × below pixel level) fits.
 
 use super::{outcome, stat, Bound, HwUnit, Ports};
-use crate::msg::{work_words, Msg, Work};
+use crate::msg::{Msg, Work};
+use crate::share::Mapping;
+pub use crate::share::{owns, Share};
 use std::collections::VecDeque;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::functional::{DoneTree, Leaf, Node, Setup, Tested};
@@ -49,15 +51,8 @@ pub struct Links {
     pub from_evaluator: FifoId,
     pub to_texture: FifoId,
     pub done: FifoId,
-}
-
-/// This pipeline's share of the screen: tile (tx, ty) is ours when (tx + ty) mod count ==
-/// index.
-#[derive(Debug, Clone, Copy)]
-pub struct Share {
-    pub index: u32,
-    pub count: u32,
-    pub tile: u32,
+    /// To the setup unit's tile queue (dynamic mapping).
+    pub tile_request: FifoId,
 }
 
 pub struct Subdivision<'s, 'a> {
@@ -74,15 +69,20 @@ pub struct Subdivision<'s, 'a> {
     /// Pixels already marked in `tree` (a hit marks its pixel at once; the accumulator's done
     /// message for it then changes nothing).
     marked: Vec<bool>,
-    /// Leaf work waiting for room towards the texture unit.
-    pending: VecDeque<Box<Work>>,
+    /// Leaf work (and tile markers) waiting for room towards the texture unit.
+    pending: VecDeque<Msg>,
     /// The expansion in flight ends (its results are written back) at this cycle; its
     /// children and leaves wait in the scratch buffers.
     expanding: Option<u64>,
     scratch_children: Vec<Node>,
     scratch_leaves: Vec<Leaf>,
     got_root: bool,
+    /// Dynamic mapping: a tile request is out / every tile has been handed out.
+    requested: bool,
+    no_more_tiles: bool,
     eof_sent: bool,
+    tiles: u64,
+    finished_at: u64,
     pub counters: Counters,
     reg: DatapathRegistry,
     /// Node visits at pixel level per pixel of the frame (the cost map).
@@ -125,7 +125,11 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             scratch_children: Vec::with_capacity(8),
             scratch_leaves: Vec::with_capacity(2),
             got_root: false,
+            requested: false,
+            no_more_tiles: false,
             eof_sent: false,
+            tiles: 0,
+            finished_at: 0,
             counters: Counters::default(),
             reg,
             cost: vec![0; setup.pixels()],
@@ -137,7 +141,10 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             max_stack_words: 0,
         };
         // Other pipelines' pixels count as done here, so a node whose own pixels are done is
-        // culled even when it straddles tiles.
+        // culled even when it straddles tiles (static mappings: ownership is known now).
+        if share.mapping == Mapping::Dynamic {
+            return sub;
+        }
         for y in 0..setup.height {
             for x in 0..setup.width {
                 if !sub.owns(x, y, 1) {
@@ -188,7 +195,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
     }
 
-    /// Done messages and the root.
+    /// Done messages and the root (with its tile, under the dynamic mapping).
     fn take_inputs(&mut self, ctx: &mut Ctx<'_, Msg>) {
         while let Some(m) = ctx.pop(self.links.done) {
             if let Msg::Done { x, y } = m {
@@ -196,11 +203,25 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             }
         }
         if !self.got_root {
-            if let Some(Msg::Root(node)) = ctx.pop(self.links.from_setup) {
-                self.got_root = true;
-                if self.owns(node.x0, node.y0, node.size) {
-                    self.push_slot(*node, State::Untested);
+            match ctx.pop(self.links.from_setup) {
+                Some(Msg::Root { node, tile }) => {
+                    self.got_root = true;
+                    self.requested = false;
+                    if let Some(t) = tile {
+                        self.share.current = Some(t);
+                        self.pending.push_back(Msg::TileStart { tile: t });
+                    }
+                    self.tiles += 1;
+                    if self.owns(node.x0, node.y0, node.size) {
+                        self.push_slot(*node, State::Untested);
+                    }
                 }
+                Some(Msg::NoMoreTiles) => {
+                    self.requested = false;
+                    self.no_more_tiles = true;
+                    self.share.current = None;
+                }
+                _ => {}
             }
         }
     }
@@ -241,7 +262,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             if let Leaf::Hit { x, y, .. } = leaf {
                 self.mark(x, y);
             }
-            self.pending.push_back(Work::new(leaf));
+            self.pending.push_back(Msg::Work(Work::new(leaf)));
         }
         self.scratch_leaves = leaves;
         let mut children = std::mem::take(&mut self.scratch_children);
@@ -256,14 +277,12 @@ impl<'s, 'a> Subdivision<'s, 'a> {
     /// Leaf work out, in order. Returns (sent, refused).
     fn send_leaves(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, bool) {
         let mut sent = false;
-        while let Some(w) = self.pending.pop_front() {
-            let words = work_words(&w);
-            match ctx.push_words(self.links.to_texture, Msg::Work(w), words) {
+        while let Some(m) = self.pending.pop_front() {
+            let words = m.words();
+            match ctx.push_words(self.links.to_texture, m, words) {
                 Ok(()) => sent = true,
                 Err(r) => {
-                    if let Msg::Work(w) = r.item {
-                        self.pending.push_front(w);
-                    }
+                    self.pending.push_front(r.item);
                     return (sent, true);
                 }
             }
@@ -399,18 +418,35 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         (issued > 0, false)
     }
 
-    fn end_of_frame(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
-        if self.got_root
-            && !self.eof_sent
+    /// At the end of a walk: the next tile (dynamic mapping) or the end of the frame.
+    /// Returns whether a push was refused.
+    fn end_of_walk(&mut self, ctx: &mut Ctx<'_, Msg>) -> bool {
+        let idle = !self.eof_sent
             && self.stack.is_empty()
             && self.pending.is_empty()
             && self.expanding.is_none()
-            && self.outstanding == 0
-        {
+            && self.outstanding == 0;
+        if !idle {
+            return false;
+        }
+        let dynamic = self.share.mapping == Mapping::Dynamic;
+        if dynamic && !self.no_more_tiles {
+            if self.requested {
+                return false;
+            }
+            if ctx.push(self.links.tile_request, Msg::TileRequest).is_err() {
+                return true;
+            }
+            self.requested = true;
+            self.got_root = false;
+            return false;
+        }
+        if self.got_root || self.no_more_tiles {
             if ctx.push(self.links.to_texture, Msg::EndOfFrame).is_err() {
                 return true;
             }
             self.eof_sent = true;
+            self.finished_at = ctx.now();
         }
         false
     }
@@ -427,26 +463,6 @@ enum Top {
     Blocked,
 }
 
-/// Whether square (x0, y0, size), clipped to the image, holds a tile of pipeline `index`.
-pub fn owns(share: Share, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bool {
-    let Share { index, count, tile } = share;
-    if count == 1 {
-        return true;
-    }
-    let t0x = x0 / tile;
-    let t0y = y0 / tile;
-    let t1x = (x0 + size).min(w).div_ceil(tile);
-    let t1y = (y0 + size).min(h).div_ceil(tile);
-    for ty in t0y..t1y.max(t0y + 1) {
-        for tx in t0x..t1x.max(t0x + 1) {
-            if (tx + ty) % count == index {
-                return true;
-            }
-        }
-    }
-    false
-}
-
 impl Unit<Msg> for Subdivision<'_, '_> {
     fn tick(&mut self, ctx: &mut Ctx<'_, Msg>) -> Tick {
         let now = ctx.now();
@@ -456,7 +472,7 @@ impl Unit<Msg> for Subdivision<'_, '_> {
         let (_, leaves_refused) = self.send_leaves(ctx);
         let top = self.top(now);
         let (_, issue_refused) = self.issue(ctx);
-        let eof_refused = self.end_of_frame(ctx);
+        let eof_refused = self.end_of_walk(ctx);
         if let Some(end) = self.expanding {
             ctx.wake_at(end);
         }
@@ -520,6 +536,16 @@ impl HwUnit for Subdivision<'_, '_> {
             "nodes",
             "nodes the evaluator tested ahead that the done-mask then culled",
         ),
+        stat(
+            "walks",
+            "walks",
+            "walks from the root: 1 with a static mapping, one per tile taken with the dynamic one",
+        ),
+        stat(
+            "finished_at",
+            "cycle",
+            "the cycle this pipeline sent its end of frame (its share's finish: imbalance shows here)",
+        ),
     ];
 
     fn stat_values(&self) -> Vec<u64> {
@@ -531,6 +557,8 @@ impl HwUnit for Subdivision<'_, '_> {
             self.discards,
             self.max_stack_words,
             self.tested_then_culled,
+            self.tiles,
+            self.finished_at,
         ]
     }
 
@@ -538,7 +566,7 @@ impl HwUnit for Subdivision<'_, '_> {
         let l = &self.links;
         Ports {
             inputs: vec![l.from_setup, l.from_evaluator, l.done],
-            outputs: vec![l.to_evaluator, l.to_texture],
+            outputs: vec![l.to_evaluator, l.to_texture, l.tile_request],
         }
     }
 
