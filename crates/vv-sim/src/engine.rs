@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ConfigError, DeadlockReport, FifoReport, PortOp, SimError, UnitReport};
 use crate::fifo::{Fifo, FifoSpec, PushRefused, RefuseReason, NO_UNIT};
+use crate::observe::{Interest, LinkInfo, Observer, Topology};
 use crate::stats::{EngineStats, FifoStats, Sample, UnitCounters, UnitStats};
 use crate::{FifoId, UnitId};
 
@@ -196,6 +197,8 @@ pub struct Ctx<'a, M> {
     pops: u32,
     pushes: u32,
     misuse: Option<(u32, PortOp)>,
+    /// The observer of pushes and pops, if one asked for them.
+    obs: Option<&'a mut dyn Observer<M>>,
 }
 
 impl<M> Ctx<'_, M> {
@@ -253,12 +256,19 @@ impl<M> Ctx<'_, M> {
         }
         let now = self.now;
         let q = &mut self.fifos[f.index()];
+        let words = match self.obs {
+            Some(_) => q.q.front().map_or(0, |s| s.words),
+            None => 0,
+        };
         let item = q.pop(now)?;
         let writer = q.writer;
         *self.fifo_items -= 1;
         self.pops += 1;
         if self.smart {
             self.sched.wake(now, writer, now + 1);
+        }
+        if let Some(o) = self.obs.as_deref_mut() {
+            o.pop(now, f, &item, words);
         }
         Some(item)
     }
@@ -307,6 +317,11 @@ impl<M> Ctx<'_, M> {
         self.pushes += 1;
         if self.smart {
             self.sched.wake(now, reader, ready);
+        }
+        if let Some(o) = self.obs.as_deref_mut() {
+            if let Some(s) = q.q.back() {
+                o.push(now, f, &s.item, s.words);
+            }
         }
         Ok(())
     }
@@ -596,6 +611,73 @@ impl<M, U: Unit<M>> Engine<M, U> {
     /// Runs until the end or until cycle `limit` is reached (not ticked).
     /// A paused engine can be serialised and resumed.
     pub fn run_until(&mut self, limit: u64) -> Result<RunStatus, SimError> {
+        self.run_inner(limit, Hooks::none())
+    }
+
+    /// [`Engine::run`] with an observer (read-only: cycles, statistics and outputs are
+    /// those of an unobserved run). Its [`Observer::end`] is called when the run ends.
+    pub fn run_observed(&mut self, obs: &mut dyn Observer<M>) -> Result<u64, SimError> {
+        match self.run_until_observed(NEVER, obs)? {
+            RunStatus::Finished { cycles } => Ok(cycles),
+            RunStatus::Paused { cycle } => Ok(cycle),
+        }
+    }
+
+    /// [`Engine::run_until`] with an observer.
+    pub fn run_until_observed(
+        &mut self,
+        limit: u64,
+        obs: &mut dyn Observer<M>,
+    ) -> Result<RunStatus, SimError> {
+        let interest = obs.interest();
+        if !interest.any() {
+            return self.run_inner(limit, Hooks::none());
+        }
+        if self.deadlock.is_none() && self.misuse.is_none() && self.end.is_none() {
+            obs.start(&self.topology());
+        }
+        self.run_inner(
+            limit,
+            Hooks {
+                obs: Some(obs),
+                interest,
+            },
+        )
+    }
+
+    /// Names and links of the model, as given to [`Observer::start`].
+    pub fn topology(&self) -> Topology {
+        Topology {
+            units: self.state.iter().map(|s| s.name.clone()).collect(),
+            links: self
+                .fifos
+                .iter()
+                .map(|q| LinkInfo {
+                    name: q.spec.name.clone(),
+                    capacity: q.spec.capacity,
+                    latency: q.spec.latency,
+                    width: q.spec.width,
+                    writer: UnitId(q.writer),
+                    reader: UnitId(q.reader),
+                    words: q.words,
+                })
+                .collect(),
+            now: self.now,
+        }
+    }
+
+    fn run_inner(&mut self, limit: u64, mut hooks: Hooks<'_, M>) -> Result<RunStatus, SimError> {
+        let ended_before = self.end.is_some();
+        let r = self.run_loop(limit, &mut hooks);
+        if let (Some(o), Some(end)) = (hooks.obs, self.end) {
+            if !ended_before {
+                o.end(end);
+            }
+        }
+        r
+    }
+
+    fn run_loop(&mut self, limit: u64, hooks: &mut Hooks<'_, M>) -> Result<RunStatus, SimError> {
         if let Some(r) = &self.deadlock {
             return Err(SimError::Deadlock(r.clone()));
         }
@@ -616,10 +698,15 @@ impl<M, U: Unit<M>> Engine<M, U> {
             if now >= limit {
                 return Ok(RunStatus::Paused { cycle: now });
             }
+            if hooks.interest.cycles {
+                if let Some(o) = hooks.obs.as_deref_mut() {
+                    o.cycle(now);
+                }
+            }
             let ticked = if smart {
-                self.tick_smart(now)
+                self.tick_smart(now, hooks)
             } else {
-                self.tick_naive(now)
+                self.tick_naive(now, hooks)
             };
             let progress = match ticked {
                 Ok(p) => p,
@@ -717,15 +804,15 @@ impl<M, U: Unit<M>> Engine<M, U> {
         SimError::Deadlock(r)
     }
 
-    fn tick_naive(&mut self, now: u64) -> Result<bool, SimError> {
+    fn tick_naive(&mut self, now: u64, hooks: &mut Hooks<'_, M>) -> Result<bool, SimError> {
         let mut progress = false;
         for u in 0..self.units.len() as u32 {
-            progress |= self.tick_unit(u, now, false)?;
+            progress |= self.tick_unit(u, now, false, hooks)?;
         }
         Ok(progress)
     }
 
-    fn tick_smart(&mut self, now: u64) -> Result<bool, SimError> {
+    fn tick_smart(&mut self, now: u64, hooks: &mut Hooks<'_, M>) -> Result<bool, SimError> {
         let mut current = std::mem::take(&mut self.current);
         current.clear();
         std::mem::swap(&mut current, &mut self.sched.next);
@@ -749,7 +836,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 continue;
             }
             s.listed = now;
-            match self.tick_unit(u, now, true) {
+            match self.tick_unit(u, now, true, hooks) {
                 Ok(p) => progress |= p,
                 Err(e) => {
                     result = Err(e);
@@ -762,7 +849,13 @@ impl<M, U: Unit<M>> Engine<M, U> {
     }
 
     #[inline]
-    fn tick_unit(&mut self, u: u32, now: u64, smart: bool) -> Result<bool, SimError> {
+    fn tick_unit(
+        &mut self,
+        u: u32,
+        now: u64,
+        smart: bool,
+        hooks: &mut Hooks<'_, M>,
+    ) -> Result<bool, SimError> {
         let i = u as usize;
         let s = &mut self.state[i];
         // Charge the cycles it slept to the outcome that put it to sleep.
@@ -788,9 +881,19 @@ impl<M, U: Unit<M>> Engine<M, U> {
             pops: 0,
             pushes: 0,
             misuse: None,
+            obs: if hooks.interest.links {
+                hooks.obs.as_deref_mut().map(|o| o as &mut dyn Observer<M>)
+            } else {
+                None
+            },
         };
         let outcome = self.units[i].tick(&mut ctx);
         let (pops, pushes, wake, misuse) = (ctx.pops, ctx.pushes, ctx.wake, ctx.misuse);
+        if hooks.interest.ticks {
+            if let Some(o) = hooks.obs.as_deref_mut() {
+                o.tick(now, UnitId(u), outcome);
+            }
+        }
         let s = &mut self.state[i];
         if let Some((f, op)) = misuse {
             return Err(SimError::PortMisuse {
@@ -960,6 +1063,21 @@ impl<M, U: Unit<M>> Engine<M, U> {
     /// All units, in registration order.
     pub fn units(&self) -> &[U] {
         &self.units
+    }
+}
+
+/// The observer of one run call and what it asked for.
+struct Hooks<'o, M> {
+    obs: Option<&'o mut dyn Observer<M>>,
+    interest: Interest,
+}
+
+impl<M> Hooks<'_, M> {
+    fn none() -> Self {
+        Hooks {
+            obs: None,
+            interest: Interest::NONE,
+        }
     }
 }
 

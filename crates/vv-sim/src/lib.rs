@@ -82,11 +82,13 @@ pub mod basic;
 mod engine;
 mod error;
 mod fifo;
+pub mod observe;
 mod stats;
 
 pub use engine::{Ctx, Engine, EngineConfig, RunStatus, Tick, TickMode, Unit};
 pub use error::{ConfigError, DeadlockReport, FifoReport, PortOp, SimError, UnitReport};
 pub use fifo::{FifoSpec, PushRefused, RefuseReason};
+pub use observe::{Fanout, Interest, Observer, State, StateTracker, Topology};
 pub use stats::{
     EngineStats, FifoStats, Sample, Stat, StatDesc, StatValue, UnitCounters, UnitStats,
 };
