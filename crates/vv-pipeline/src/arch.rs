@@ -46,6 +46,9 @@ pub struct ArchConfig {
     /// Timing of the cycle model (never changes a pixel).
     #[serde(default)]
     pub cycle: CycleConfig,
+    /// Coefficients of the area estimate (`crate::area`).
+    #[serde(default)]
+    pub area: crate::area::AreaCoefficients,
 }
 
 /// Word lengths and function units of the pipeline's datapaths (docs/FIXED_POINT.md,
@@ -305,6 +308,9 @@ impl ArchConfig {
         }
         if !a.lod_bias.is_finite() {
             return fail(&["algorithm", "lod_bias"], "must be finite".into());
+        }
+        if let Err((field, msg)) = self.area.validate() {
+            return fail(&["area", field], msg);
         }
         self.cycle.validate()
     }

@@ -13,6 +13,7 @@
 //!   serde path, then the whole validated again.
 
 pub mod arch;
+pub mod area;
 pub mod cull;
 pub mod datapath;
 pub mod functional;

@@ -440,7 +440,7 @@ mod tests {
         let e = err(&["nope=1"]);
         assert!(
             e.contains("unknown field `nope` at the top level")
-                && e.contains("algorithm, cycle, datapath"),
+                && e.contains("algorithm, area, cycle, datapath"),
             "{e}"
         );
         let e = err(&["algorithm.epsilon.x=1"]);

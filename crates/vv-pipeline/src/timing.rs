@@ -104,7 +104,7 @@ params! {
     pub struct SubdivisionParams {
         /// Node stack storage, words (a node takes its payload: header, one word per
         /// object, ten per quadric).
-        stack_words: u32 = 32768, 16..=(1u64 << 26);
+        stack_words: u32 = 4096, 16..=(1u64 << 26);
         /// Coefficient updates per cycle (the shift-and-add adders; a child of a node costs
         /// ten per quadric it carries).
         coeff_updates_per_cycle: u32 = 160, 1..=M;
@@ -185,7 +185,7 @@ params! {
         resolve_pixels_per_cycle: u32 = 4, 1..=M;
         /// Frame-buffer tiles (tile_size² pixels each) held on chip; touching another evicts
         /// the least recently used one to memory, and a tile evicted before is read back.
-        tile_buffer_tiles: u32 = 64, 1..=M;
+        tile_buffer_tiles: u32 = 16, 1..=M;
         /// Bytes of one pixel's accumulator state (C and T) in memory.
         pixel_state_bytes: u32 = 8, 1..=64;
         /// Bytes of one resolved pixel written to the frame buffer.

@@ -27,6 +27,10 @@ pub(crate) struct RunReport {
     #[serde(flatten)]
     /// Includes `fixed_point`: the events the cycle model's own units counted.
     pub(crate) cycle: vv_cycle::report::CycleReport,
+    /// The architecture's estimated silicon area, kGE (`vv_pipeline::area`).
+    pub(crate) area: f64,
+    /// Per unit, kGE.
+    pub(crate) area_breakdown: std::collections::BTreeMap<&'static str, f64>,
     pub(crate) error: ErrorReport,
     /// The cycle model's image equals the bit-true functional model's, bit for bit.
     pub(crate) bit_exact_vs_functional: bool,
@@ -104,6 +108,17 @@ pub(crate) fn markdown(r: &RunReport) -> String {
         c.bound.utilization * 100.0
     );
     let _ = writeln!(m, "| cycles ÷ bound | {:.2} |", c.cycles_over_bound);
+    let parts: Vec<String> = r
+        .area_breakdown
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.1}"))
+        .collect();
+    let _ = writeln!(
+        m,
+        "| area (estimate) | {:.1} kGE ({}) |",
+        r.area,
+        parts.join(", ")
+    );
     let _ = writeln!(
         m,
         "| bit exact vs functional | {} |",

@@ -61,7 +61,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
     let t0 = Instant::now();
     let mut reg = vv_fixed::DatapathRegistry::new();
     let setup = vv_pipeline::functional::Setup::new(scene, arch, &mut reg)?;
-    let cycle = vv_cycle::run(&setup).map_err(sim_failure)?;
+    let cycle = crate::trace_args::run_cycle(&setup, sim_failure)?;
     let cycle_s = t0.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let fixed = vv_pipeline::render(scene, arch)?;
@@ -103,6 +103,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         cfg.uniform_segments,
     );
     let simulated_s = cycle.cycles as f64 / (arch.cycle.clock_mhz * 1e6);
+    let area = vv_pipeline::area::estimate(&arch);
     let report = RunReport {
         scene: p.scene_name,
         arch: p.arch_name,
@@ -111,6 +112,8 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         height: h,
         pixels: w as u64 * h as u64,
         cycle: creport,
+        area: area.total_kge,
+        area_breakdown: area.breakdown,
         error: ErrorReport {
             fixed_vs_float: error_between(&float.image, &fixed.image),
             float_vs_truth: truth.map(|t| error_between(&t.image, &float.image)),
