@@ -219,6 +219,67 @@ impl PipeLinks {
     }
 }
 
+/// The longest legitimate wait without progress anywhere in the model, in cycles: one item's
+/// trip over the slowest link (latency plus serialisation of the largest node, the root),
+/// one memory request behind a full queue, one expansion of the root, one node's bounds, a
+/// texture read, a hit's shading, the accumulator's pipeline, a tile dispatch.
+pub fn longest_wait(setup: &Setup<'_>) -> u64 {
+    let c = &setup.arch.cycle;
+    let u = &c.units;
+    let root = setup.root(&mut vv_fixed::NoCount);
+    let words = u64::from(root.words());
+    let link = c
+        .links
+        .all()
+        .iter()
+        .map(|(_, l)| u64::from(l.latency) + words.div_ceil(u64::from(l.width)))
+        .max()
+        .unwrap_or(0);
+    let tile_bytes = u64::from(c.tile_size).pow(2)
+        * u64::from(
+            u.accumulator
+                .pixel_state_bytes
+                .max(u.accumulator.pixel_out_bytes),
+        );
+    let line_bytes = u64::from(u.texture.cache_line_texels * u.texture.texel_bytes);
+    let memory = u64::from(u.memory.latency)
+        + u64::from(u.memory.max_in_flight)
+            * line_bytes
+                .max(tile_bytes)
+                .div_ceil(u64::from(u.memory.bytes_per_cycle));
+    let quadrics: u64 = root.objs.iter().map(|e| e.q.len() as u64).sum();
+    let expand = (8 * 10 * quadrics).div_ceil(u64::from(u.subdivision.coeff_updates_per_cycle))
+        + (root.objs.len() as u64).div_ceil(u64::from(u.subdivision.centre_evals_per_cycle));
+    let bounds =
+        u64::from(u.evaluator.latency) + root.test_cost().div_ceil(u64::from(u.evaluator.lanes));
+    let textures = setup.scene.textures.len().max(1) as u64;
+    let texture =
+        u64::from(u.texture.latency) + (8 * textures).div_ceil(u64::from(u.texture.taps_per_cycle));
+    [
+        link,
+        memory,
+        expand,
+        bounds,
+        texture,
+        u64::from(u.shader.latency),
+        u64::from(u.accumulator.latency),
+        u64::from(u.setup.dispatch_cycles_per_tile),
+    ]
+    .into_iter()
+    .max()
+    .unwrap_or(1)
+}
+
+/// The watchdog the model runs with: the architecture's `watchdog_cycles`, raised to cover
+/// twice the longest legitimate wait (so no legal configuration is called a deadlock).
+pub fn watchdog_cycles(setup: &Setup<'_>) -> u64 {
+    setup
+        .arch
+        .cycle
+        .watchdog_cycles
+        .max(2 * longest_wait(setup) + 64)
+}
+
 /// Runs the cycle model for the frame prepared in `setup` (its arch's `cycle` section).
 pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
     run_with(setup, &mut [])
@@ -238,7 +299,7 @@ pub fn run_with(
         } else {
             TickMode::Naive
         },
-        watchdog_cycles: cfg.watchdog_cycles,
+        watchdog_cycles: watchdog_cycles(setup),
         sample_every: None,
     });
     // Phase 1: links.

@@ -240,3 +240,21 @@ mod random_architectures {
         }
     }
 }
+
+#[test]
+fn a_legal_long_latency_is_not_a_deadlock() {
+    // Links of latency 2^20 are legal; the watchdog (configured at 1 000 cycles) is raised to
+    // cover them, so the run ends normally, bit exact.
+    let s = scene("sphere", 8);
+    let mut a = arch("baseline");
+    a.cycle.links.shader_to_accumulator.latency = 1 << 20;
+    a.cycle.units.memory.latency = 60_000;
+    a.cycle.watchdog_cycles = 1000;
+    let f = vv_pipeline::render(&s, &a).unwrap();
+    let r = cycle(&s, &a);
+    check("long latency", &r, &f);
+    assert!(r.cycles > 1 << 20);
+    let mut reg = DatapathRegistry::new();
+    let setup = Setup::new(&s, &a, &mut reg).unwrap();
+    assert!(vv_cycle::watchdog_cycles(&setup) > 2 << 20);
+}
