@@ -423,15 +423,7 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
                     *c += v;
                 }
             }
-            Hw::Texture(u) => {
-                let (w, t) = (&mut work.texture, &u.stats);
-                w.texels_fetched += t.texels_fetched;
-                w.cache_hits += t.cache_hits;
-                w.cache_misses += t.cache_misses;
-                w.merged_misses += t.merged_misses;
-                w.bypassed += t.bypassed;
-                w.textured += t.textured;
-            }
+            Hw::Texture(u) => work.texture += u.stats,
             Hw::Shader(u) => work.shaded_hits += u.shaded,
             Hw::Memory(u) => work.memory_lines += u.served,
             Hw::Accumulator(a) => {

@@ -42,6 +42,18 @@ pub struct TextureStats {
     pub textured: u64,
 }
 
+impl std::ops::AddAssign for TextureStats {
+    /// Sums pipelines (a new field must be added here, once).
+    fn add_assign(&mut self, o: TextureStats) {
+        self.texels_fetched += o.texels_fetched;
+        self.cache_hits += o.cache_hits;
+        self.cache_misses += o.cache_misses;
+        self.merged_misses += o.merged_misses;
+        self.bypassed += o.bypassed;
+        self.textured += o.textured;
+    }
+}
+
 struct Slot {
     msg: Option<Msg>,
     ready_at: u64,
