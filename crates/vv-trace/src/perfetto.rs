@@ -58,8 +58,9 @@ impl<W: Write> PerfettoWriter<W> {
         }
     }
 
-    /// Flushes and returns what was written (call after the run).
-    pub fn finish(self) -> Result<(W, Written), io::Error> {
+    /// Flushes and returns the output (None when over the cap: it was not completed) and
+    /// what was written (call after the run).
+    pub fn finish(self) -> Result<(Option<W>, Written), io::Error> {
         if let Some(e) = self.error {
             return Err(e);
         }
@@ -68,13 +69,7 @@ impl<W: Write> PerfettoWriter<W> {
             over_cap: self.out.over_cap(),
             cycles: self.cycles,
         };
-        match self.out.finish()? {
-            Some(w) => Ok((w, written)),
-            None => Err(io::Error::other(format!(
-                "trace over its cap ({} bytes)",
-                written.bytes
-            ))),
-        }
+        Ok((self.out.finish()?, written))
     }
 
     fn note(&mut self, r: io::Result<()>) {

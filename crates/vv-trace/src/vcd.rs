@@ -94,8 +94,9 @@ impl<W: Write> VcdWriter<W> {
         }
     }
 
-    /// Flushes and returns what was written (call after the run).
-    pub fn finish(self) -> Result<(W, Written), io::Error> {
+    /// Flushes and returns the output (None when over the cap: it was not completed) and
+    /// what was written (call after the run).
+    pub fn finish(self) -> Result<(Option<W>, Written), io::Error> {
         if let Some(e) = self.error {
             return Err(e);
         }
@@ -105,14 +106,7 @@ impl<W: Write> VcdWriter<W> {
             over_cap: capped.over_cap(),
             cycles: self.cycles,
         };
-        match capped.finish()? {
-            Some(w) => Ok((w, written)),
-            None if written.over_cap => Err(io::Error::other(format!(
-                "VCD over its cap ({} bytes)",
-                written.bytes
-            ))),
-            None => Err(io::Error::other("VCD output lost")),
-        }
+        Ok((capped.finish()?, written))
     }
 
     fn header(&mut self, t: &Topology) -> io::Result<()> {

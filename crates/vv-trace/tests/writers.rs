@@ -32,12 +32,17 @@ fn vcd(net: &Netlist, mode: TickMode, window: Window, cap: u64) -> (String, Engi
     e.run_observed(&mut w).unwrap();
     let stats = e.stats();
     match w.finish() {
-        Ok((bytes, written)) => {
+        Ok((Some(bytes), written)) => {
+            assert!(!written.over_cap);
             assert_eq!(written.bytes as usize, bytes.len());
             assert_eq!(written.cycles, stats.cycles);
             (String::from_utf8(bytes).unwrap(), stats, false)
         }
-        Err(_) => (String::new(), stats, true),
+        Ok((None, written)) => {
+            assert!(written.over_cap);
+            (String::new(), stats, true)
+        }
+        Err(e) => panic!("{e}"),
     }
 }
 
@@ -176,7 +181,7 @@ fn perfetto(net: &Netlist, mode: TickMode) -> (serde_json::Value, EngineStats, S
     let mut e = net.build(EngineConfig::with_mode(mode), &[], &[]).unwrap();
     let mut w = PerfettoWriter::new(Vec::new(), Window::ALL, u64::MAX, 500.0, "test");
     e.run_observed(&mut w).unwrap();
-    let (bytes, _) = w.finish().unwrap();
+    let bytes = w.finish().unwrap().0.unwrap();
     let text = String::from_utf8(bytes).unwrap();
     (serde_json::from_str(&text).unwrap(), e.stats(), text)
 }

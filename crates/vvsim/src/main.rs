@@ -12,6 +12,7 @@ mod io;
 mod load;
 mod report;
 mod simulate;
+mod trace_args;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -145,6 +146,8 @@ enum Cmd {
         arch: ArchArgs,
         #[command(flatten)]
         golden: GoldenArgs,
+        #[command(flatten)]
+        trace: trace_args::TraceArgs,
     },
 }
 
@@ -188,6 +191,10 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             no_truth,
             arch,
             golden,
-        } => cmd_run::run(&scene, &out, no_truth, &arch, &golden),
+            trace,
+        } => {
+            trace_args::install(trace);
+            cmd_run::run(&scene, &out, no_truth, &arch, &golden)
+        }
     }
 }
