@@ -5,8 +5,10 @@
 
 mod cmd_check;
 mod cmd_compare;
+mod cmd_merge;
 mod cmd_render;
 mod cmd_run;
+mod cmd_sweep;
 mod failure;
 mod io;
 mod load;
@@ -149,6 +151,39 @@ enum Cmd {
         #[command(flatten)]
         trace: trace_args::TraceArgs,
     },
+    /// Run every point of a sweep file (configs/sweeps/*.ron) into DIR/points/ID/, then
+    /// write results.csv, results.json, pareto.csv, plots and report.md (docs/EXPLORATION.md).
+    /// Resumes a folder made by the same sweep file; exit code 5 when some points failed.
+    Sweep {
+        /// The sweep file (RON).
+        file: PathBuf,
+        /// Output folder [default: out/sweeps/STEM].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Points run in parallel (results are identical for every value).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Print the point ids (of the shard, with --shard), one per line, and run nothing.
+        #[arg(long)]
+        list: bool,
+        /// Run exactly this point (repeatable).
+        #[arg(long = "point", value_name = "ID")]
+        point: Vec<String>,
+        /// Run the points whose index ≡ I−1 mod N; default: from SLURM_ARRAY_TASK_ID,
+        /// SLURM_ARRAY_TASK_COUNT and SLURM_ARRAY_TASK_MIN when they are set.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+    },
+    /// Gather the points of several folders of one sweep (shards, a crashed run and its
+    /// resume) into one folder and table; refuses disagreeing duplicates, lists missing points.
+    Merge {
+        /// Sweep folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// The merged folder (may be one of DIRS).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -196,5 +231,21 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             trace_args::install(trace);
             cmd_run::run(&scene, &out, no_truth, &arch, &golden)
         }
+        Cmd::Sweep {
+            file,
+            out,
+            jobs,
+            list,
+            point,
+            shard,
+        } => cmd_sweep::sweep(&cmd_sweep::SweepArgs {
+            file,
+            out,
+            jobs,
+            list,
+            points: point,
+            shard,
+        }),
+        Cmd::Merge { dirs, out } => cmd_merge::merge(&dirs, &out),
     }
 }

@@ -103,7 +103,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         cfg.uniform_segments,
     );
     let simulated_s = cycle.cycles as f64 / (arch.cycle.clock_mhz * 1e6);
-    let area = vv_pipeline::area::estimate(&arch);
+    let area = vv_pipeline::area::estimate(arch);
     let report = RunReport {
         scene: p.scene_name,
         arch: p.arch_name,
