@@ -484,3 +484,45 @@ fn the_truth_is_computed_once_per_scene_and_size() {
         );
     }
 }
+
+#[test]
+fn the_shipped_sweeps_are_valid_and_quick_runs() {
+    let dir = root().join("configs/sweeps");
+    let count = |f: &str| {
+        run_ok(&["sweep", dir.join(f).to_str().unwrap(), "--list"])
+            .lines()
+            .count()
+    };
+    assert_eq!(count("quick.ron"), 8);
+    assert_eq!(count("throughput.ron"), 96);
+    assert_eq!(count("quality.ron"), 36);
+    // A search cannot be listed, but its file is validated first.
+    let o = vvsim(&[
+        "sweep",
+        dir.join("wordlength.ron").to_str().unwrap(),
+        "--list",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("a search decides its next point"),
+        "{}",
+        stderr(&o)
+    );
+    let d = tmpdir("sweep-quick");
+    let out = d.join("quick");
+    run_ok(&[
+        "sweep",
+        dir.join("quick.ron").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 9, "{csv}");
+    assert!(csv.lines().next().unwrap().contains(",area,"), "{csv}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Pareto front (minimise `cycles`, minimise `area`, maximise `error.fixed_vs_float.psnr_db`)"), "{md}");
+    assert!(md.contains("plots/area-vs-cycles.svg"), "{md}");
+    assert!(out.join("sweep.ron").is_file() && out.join("points").is_dir());
+}

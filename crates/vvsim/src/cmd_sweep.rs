@@ -138,7 +138,10 @@ impl TruthCache {
     fn get(&self, scene: &vv_scene::Scene, path: &Path) -> Result<CachedTruth, Fail> {
         let (w, h) = (scene.camera.width, scene.camera.height);
         let key = (path.display().to_string(), w, h);
-        if let Some(t) = self.done.lock().expect("truth cache").get(&key) {
+        // Held while a truth is computed: two points of one scene must not both compute it
+        // (nor write the same files at once).
+        let mut done = self.done.lock().expect("truth cache");
+        if let Some(t) = done.get(&key) {
             return Ok(t.clone());
         }
         let name = Self::key_name(path, w, h);
@@ -189,10 +192,7 @@ impl TruthCache {
             }
         };
         let t = std::sync::Arc::new(t);
-        self.done
-            .lock()
-            .expect("truth cache")
-            .insert(key, t.clone());
+        done.insert(key, t.clone());
         Ok(t)
     }
 }

@@ -6,6 +6,7 @@
 //! | 2 | bad input: a file, a flag or a `--set` (one line naming file:line:col or option, and field) |
 //! | 3 | the simulated hardware deadlocked (the watchdog's diagnosis) |
 //! | 4 | a model bug: the engine refused a configuration that had been validated, a unit misused a link, or the cycle model's image is not bit exact with the bit-true functional model's |
+//! | 5 | `vvsim sweep`: some points failed (each recorded with its own code; `cmd_sweep::EXIT_POINTS_FAILED`) |
 
 use vv_scene::Frame;
 use vv_sim::SimError;
