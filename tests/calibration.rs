@@ -439,7 +439,6 @@ fn opaque_fill_is_shader_bound() {
 /// `cycles_per_hit` exceeds what follows the last hit (here about 190 cycles): at 200, 51 234
 /// instead of 51 226.
 #[test]
-#[ignore = "model bug: the shader's wake at phong_free after its last hit holds the frame's end (256 034 cycles instead of 255 226 at cycles_per_hit 1000)"]
 fn opaque_fill_ends_with_its_last_write_not_when_phong_is_next_free() {
     let mut a = baseline();
     a.cycle.units.shader.cycles_per_hit = 1000;

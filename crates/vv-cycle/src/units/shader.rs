@@ -102,7 +102,10 @@ impl Unit<Msg> for Shader<'_, '_> {
                 in_flight |= hit;
             }
         }
-        if self.phong_free > now {
+        // Wake for the Phong datapath only when a hit waits for it (a wake with nothing
+        // waiting would hold the frame's end).
+        let hit_waits = matches!(ctx.peek(self.input), Some(Msg::Work(w)) if matches!(w.leaf, Leaf::Hit { .. }));
+        if hit_waits && self.phong_free > now {
             ctx.wake_at(self.phong_free);
         }
         outcome(started, in_flight, stalled, false)
