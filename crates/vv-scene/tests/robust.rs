@@ -30,13 +30,15 @@ fn shipped() -> Vec<(String, String)> {
     v
 }
 
-/// Cheap ground truth; the texel cap is lifted so a tiny texel cannot make the march long.
+/// Cheap ground truth: coarse free-form leaves, few bisections, and at most 48·256 integration
+/// steps per ray so that a tiny texel or a huge density cannot make the march long.
 fn cheap_truth() -> TruthConfig {
     TruthConfig {
-        opaque_samples: 48,
+        leaf_fraction: 1.0 / 4096.0,
+        leaf_samples: 2,
         bisection_steps: 16,
-        min_steps: 48,
-        texel_fraction: 1e30,
+        max_steps: 48 * 256,
+        ..TruthConfig::default()
     }
 }
 
