@@ -114,10 +114,12 @@ fn render_writes_image_and_counters() {
                 .unwrap();
         assert_eq!(json["model"], model);
         let c = &json["counters"];
+        // The truth solves a plain quadric along each ray (it evaluates F by its definition
+        // only near free-form roots, so on the sphere `f_evaluations` is 0).
         let work = if model == "float" {
             &c["tests"]
         } else {
-            &c["f_evaluations"]
+            &c["quadratic_solves"]
         };
         assert!(work.as_u64().unwrap() > 0, "{json}");
         assert!(c["hits"].as_u64().unwrap() > 0);

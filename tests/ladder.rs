@@ -27,17 +27,29 @@ fn golden_matches_truth_on_every_scene() {
     }
 }
 
+/// The golden model's reason to exist: far fewer evaluations of F than ray marching. This
+/// test used to compare with the ground truth's own count, when the truth marched 2 048 dense
+/// samples per ray; the truth now solves each quadric along the ray analytically (issue 9,
+/// item 6) and evaluates F only near free-form roots, so its count no longer stands for ray
+/// marching. The comparison is now with the dense marcher it replaced, stated explicitly:
+/// `DENSE_SAMPLES` evaluations of F per ray and object.
 #[test]
-fn golden_evaluates_f_at_least_20x_less_than_truth_on_sphere() {
+fn golden_evaluates_f_at_least_20x_less_than_dense_ray_marching_on_sphere() {
+    const DENSE_SAMPLES: u64 = 2048;
     let s = scene("sphere", 64);
     let g = vv_ref::render(&s, &GoldenConfig::default());
     let t = vv_truth::render(&s, &TruthConfig::default());
     assert!(g.counters.hits > 0 && t.counters.hits > 0);
-    assert!(
-        g.counters.tests * 20 <= t.counters.f_evaluations,
-        "golden {} tests vs truth {} F evaluations",
+    let dense = t.counters.rays * DENSE_SAMPLES * s.objects.len() as u64;
+    eprintln!(
+        "sphere 64×64: golden {} tests, dense marcher {dense} F evaluations ({:.0}×)",
         g.counters.tests,
-        t.counters.f_evaluations
+        dense as f64 / g.counters.tests as f64
+    );
+    assert!(
+        g.counters.tests * 20 <= dense,
+        "golden {} tests vs {dense} F evaluations of a dense marcher",
+        g.counters.tests
     );
 }
 

@@ -269,8 +269,9 @@ fn twelve_orders_of_magnitude_in_one_quadric() {
 /// Measured: at 12 depth bits the finest depth cell (~0.0035 world units here) is coarser than
 /// the disc, the interval test cannot resolve the rim, and the golden model reports a hit on
 /// ~30 rays passing just outside the rim (max Q down to −0.12): conservative false positives,
-/// never a missed hit. At 20 depth bits they vanish. The truth (2048 samples, step 0.0044)
-/// misses the rim where its chord is shorter than a step: false negatives, never a false hit.
+/// never a missed hit (bounded in `crates/vv-pipeline/tests/thin_disc.rs`). At 20 depth bits
+/// they vanish. The truth solves the quadric along each ray: no false and no missed hit (the
+/// old fixed-step truth, 2048 samples, missed the rim where its chord was shorter than a step).
 #[test]
 fn very_thin_ellipsoid() {
     let s = parse(&scene(
@@ -320,8 +321,7 @@ fn very_thin_ellipsoid() {
     assert_eq!(wrong[0].1, 0, "golden-12 missed a clear hit");
     assert!(wrong[0].0 <= 60, "golden-12 false hits {}", wrong[0].0);
     assert_eq!(wrong[1], (0, 0), "golden-20 must resolve the rim");
-    assert_eq!(wrong[2].0, 0, "truth reported a false hit");
-    assert!(wrong[2].1 <= 60, "truth missed {}", wrong[2].1);
+    assert_eq!(wrong[2], (0, 0), "truth: (false, missed) hits");
     // Where both golden-20 and the truth hit, the shading agrees (mean within one level).
     let both: Vec<f64> = g20
         .image
