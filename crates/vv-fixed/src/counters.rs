@@ -3,6 +3,12 @@
 //! a datapath handle is a `Copy` (index, format) pair and the counters live
 //! in a `Vec` addressed by that index. Names are only touched when a report
 //! is built (through a `BTreeMap`, so report order is deterministic).
+//!
+//! Range analysis rides on the same call: every recorded result also updates
+//! a [`DpRange`] (max and min of the raw word, the smallest non-zero
+//! magnitude, the OR of all words) — integer compares and an OR, no float
+//! conversion; the real-unit figures of a [`DatapathReport`] are derived
+//! from them once, when the report is built.
 
 use crate::arith::Status;
 use crate::format::{FormatError, Overflow, QFormat};
@@ -58,16 +64,90 @@ impl DpCounters {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct DpId(pub u32);
 
-/// Where operations report their [`Status`]. Generic (monomorphised) rather
-/// than `dyn`, so the no-op sink compiles away.
+/// The range of the words one datapath produced: what an HLS tool's range
+/// analysis records. Updated on every result, so it holds raw integers only,
+/// as `u64` (every format is at most 64 bits wide, so a word's magnitude and
+/// its ones' complement fit).
+///
+/// Merging two ranges (`merge`) gives the range of the union of their
+/// results: max of maxima, min of minima, OR of the bit sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct DpRange {
+    /// Largest |raw| seen (0 before the first result).
+    pub max_abs_raw: u64,
+    /// Smallest non-zero |raw| minus one; a zero word wraps to `u64::MAX`
+    /// and so never wins the minimum (`u64::MAX`: no non-zero word yet).
+    min_nonzero_m1: u64,
+    /// OR of every |raw|: its lowest set bit is the lowest bit any result set
+    /// (a word and its magnitude have the same trailing zeros).
+    or_bits: u64,
+}
+
+impl Default for DpRange {
+    fn default() -> Self {
+        DpRange {
+            max_abs_raw: 0,
+            min_nonzero_m1: u64::MAX,
+            or_bits: 0,
+        }
+    }
+}
+
+impl DpRange {
+    /// Adds one result word (a raw word of a format of at most 64 bits).
+    #[inline(always)]
+    pub fn record(&mut self, raw: i128) {
+        let a = raw.unsigned_abs() as u64;
+        self.max_abs_raw = self.max_abs_raw.max(a);
+        self.min_nonzero_m1 = self.min_nonzero_m1.min(a.wrapping_sub(1));
+        self.or_bits |= a;
+    }
+
+    /// The range of the union of both sets of results.
+    pub fn merge(&mut self, o: &DpRange) {
+        self.max_abs_raw = self.max_abs_raw.max(o.max_abs_raw);
+        self.min_nonzero_m1 = self.min_nonzero_m1.min(o.min_nonzero_m1);
+        self.or_bits |= o.or_bits;
+    }
+
+    /// Smallest non-zero |raw| seen (None when every result was 0).
+    pub fn min_nonzero_abs_raw(&self) -> Option<u64> {
+        (self.min_nonzero_m1 != u64::MAX).then(|| self.min_nonzero_m1 + 1)
+    }
+
+    /// Bits beside the sign that the largest magnitude seen needs: its bit
+    /// length (0 when every word was 0). One bit more than two's complement
+    /// needs when that magnitude was a negative power of two (−2^k fits in k
+    /// bits plus the sign): conservative, and the range is kept to one
+    /// compare per result.
+    pub fn magnitude_bits(&self) -> u32 {
+        64 - self.max_abs_raw.leading_zeros()
+    }
+
+    /// Position of the lowest bit any result set (None when all were 0).
+    pub fn lowest_set_bit(&self) -> Option<u32> {
+        (self.or_bits != 0).then(|| self.or_bits.trailing_zeros())
+    }
+}
+
+/// Where operations report each result: its raw word (in the datapath's
+/// format) and its [`Status`]. Generic (monomorphised) rather than `dyn`, so
+/// the no-op sink compiles away.
 pub trait EventSink {
-    fn record(&mut self, dp: DpId, st: Status, mode: Overflow);
+    fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow);
+
+    /// A function unit (LUT) evaluated `input` (a raw word of its input
+    /// format) to `output` (a raw word of datapath `dp`'s format, before any
+    /// clamp the datapath applies). Ignored by default; an observer can
+    /// check the unit's error inside the pipeline.
+    #[inline(always)]
+    fn lut(&mut self, _dp: DpId, _input: i128, _output: i128) {}
 }
 
 /// Counts everything into one counter set, whatever the datapath.
 impl EventSink for DpCounters {
     #[inline]
-    fn record(&mut self, _dp: DpId, st: Status, mode: Overflow) {
+    fn record(&mut self, _dp: DpId, _raw: i128, st: Status, mode: Overflow) {
         DpCounters::record(self, st, mode);
     }
 }
@@ -78,7 +158,35 @@ pub struct NoCount;
 
 impl EventSink for NoCount {
     #[inline]
-    fn record(&mut self, _: DpId, _: Status, _: Overflow) {}
+    fn record(&mut self, _: DpId, _: i128, _: Status, _: Overflow) {}
+}
+
+/// Both sinks see every event (e.g. a registry and a test's observer).
+impl<A: EventSink, B: EventSink> EventSink for (A, B) {
+    #[inline]
+    fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow) {
+        self.0.record(dp, raw, st, mode);
+        self.1.record(dp, raw, st, mode);
+    }
+
+    #[inline]
+    fn lut(&mut self, dp: DpId, input: i128, output: i128) {
+        self.0.lut(dp, input, output);
+        self.1.lut(dp, input, output);
+    }
+}
+
+/// A sink borrowed mutably is a sink.
+impl<T: EventSink + ?Sized> EventSink for &mut T {
+    #[inline]
+    fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow) {
+        (**self).record(dp, raw, st, mode);
+    }
+
+    #[inline]
+    fn lut(&mut self, dp: DpId, input: i128, output: i128) {
+        (**self).lut(dp, input, output);
+    }
 }
 
 /// A named hardware datapath: the result format of one operation site.
@@ -95,7 +203,7 @@ macro_rules! binop {
         #[inline]
         pub fn $name<S: EventSink>(&self, a: Fx, b: Fx, sink: &mut S) -> Fx {
             let (r, st) = a.$name(b, self.fmt);
-            sink.record(self.id, st, self.fmt.overflow);
+            sink.record(self.id, r.raw(), st, self.fmt.overflow);
             r
         }
     };
@@ -107,7 +215,7 @@ macro_rules! unop {
         #[inline]
         pub fn $name<S: EventSink>(&self, a: Fx, sink: &mut S) -> Fx {
             let (r, st) = a.$name(self.fmt);
-            sink.record(self.id, st, self.fmt.overflow);
+            sink.record(self.id, r.raw(), st, self.fmt.overflow);
             r
         }
     };
@@ -143,7 +251,7 @@ impl Datapath {
     #[inline]
     pub fn shl<S: EventSink>(&self, a: Fx, n: u32, sink: &mut S) -> Fx {
         let (r, st) = a.shl(n, self.fmt);
-        sink.record(self.id, st, self.fmt.overflow);
+        sink.record(self.id, r.raw(), st, self.fmt.overflow);
         r
     }
 
@@ -151,42 +259,105 @@ impl Datapath {
     #[inline]
     pub fn shr<S: EventSink>(&self, a: Fx, n: u32, sink: &mut S) -> Fx {
         let (r, st) = a.shr(n, self.fmt);
-        sink.record(self.id, st, self.fmt.overflow);
+        sink.record(self.id, r.raw(), st, self.fmt.overflow);
         r
     }
 
-    /// Records the status of a result computed elsewhere (e.g. a function
-    /// unit whose output format is this datapath's).
+    /// Records a result computed elsewhere (e.g. by a function unit whose
+    /// output format is this datapath's): its raw word and status.
     #[inline]
-    pub fn count<S: EventSink>(&self, st: Status, sink: &mut S) {
-        sink.record(self.id, st, self.fmt.overflow);
+    pub fn count<S: EventSink>(&self, raw: i128, st: Status, sink: &mut S) {
+        sink.record(self.id, raw, st, self.fmt.overflow);
     }
 
     /// Quantises an f64 into this datapath, counted.
     pub fn quantise<S: EventSink>(&self, x: f64, sink: &mut S) -> Result<Fx, FxError> {
         let (r, st) = Fx::from_f64(x, self.fmt)?;
-        sink.record(self.id, st, self.fmt.overflow);
+        sink.record(self.id, r.raw(), st, self.fmt.overflow);
         Ok(r)
     }
 }
 
-/// One line of a report.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// One line of a report: the configured format, the event counts and the
+/// range analysis of the words produced (fields defined in docs/REPORTS.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DatapathReport {
     pub fmt: QFormat,
     pub counters: DpCounters,
+    /// Integer bits of the format, sign included when signed:
+    /// `total_bits − frac_bits`.
+    pub int_bits: i32,
+    /// Largest magnitude of a result, in real units (None: no result).
+    pub max_abs: Option<f64>,
+    /// Integer bits (sign included as the format does) that `max_abs`
+    /// needs: the bit length of the largest word beyond the sign, minus
+    /// `frac_bits`, plus the sign bit. When the datapath overflowed the
+    /// words seen were clipped, so this is a lower bound, at least
+    /// `int_bits + 1`. None when every result was 0.
+    pub int_bits_needed: Option<i32>,
+    /// `int_bits − int_bits_needed`: negative when the format is too narrow.
+    pub headroom_bits: Option<i32>,
+    /// Smallest non-zero magnitude of a result, in real units.
+    pub min_abs: Option<f64>,
+    /// Fraction bits that still changed a result: `frac_bits` minus the
+    /// position of the lowest bit any result set (bits below it were zero in
+    /// every word), so at most `frac_bits`; negative when even the lowest
+    /// integer bits were always 0. None when every result was 0.
+    pub frac_bits_used: Option<i32>,
 }
 
-/// All datapaths of a model and their counters, in registration order.
+impl DatapathReport {
+    /// The report of a datapath of format `fmt` with these counts and range.
+    pub fn new(fmt: QFormat, counters: DpCounters, range: &DpRange) -> DatapathReport {
+        let frac = fmt.frac_bits as i32;
+        let int_bits = fmt.total_bits as i32 - frac;
+        let value = |raw: u64| raw as f64 * 2f64.powi(-frac);
+        let any = counters.ops > 0;
+        let needed = (range.max_abs_raw > 0).then(|| {
+            let n = range.magnitude_bits() as i32 - frac + fmt.signed as i32;
+            if counters.overflows > 0 {
+                n.max(int_bits + 1)
+            } else {
+                n
+            }
+        });
+        DatapathReport {
+            fmt,
+            counters,
+            int_bits,
+            max_abs: any.then(|| value(range.max_abs_raw)),
+            int_bits_needed: needed,
+            headroom_bits: needed.map(|n| int_bits - n),
+            min_abs: range.min_nonzero_abs_raw().map(value),
+            frac_bits_used: range.lowest_set_bit().map(|b| frac - b as i32),
+        }
+    }
+
+    /// Whether any result saturated or wrapped.
+    pub fn overflowed(&self) -> bool {
+        self.counters.overflows > 0
+    }
+}
+
+/// All datapaths of a model, their counters and ranges, in registration
+/// order.
 ///
 /// Serialisable for run records; deliberately not deserialisable, because
-/// the three parallel vectors must only be grown together by `register`.
+/// the parallel vectors must only be grown together by `register`.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct DatapathRegistry {
     names: Vec<String>,
     fmts: Vec<QFormat>,
-    counters: Vec<DpCounters>,
+    /// Counters and range of each datapath side by side: one bounds check and
+    /// one cache line per recorded result.
+    slots: Vec<Slot>,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+struct Slot {
+    counters: DpCounters,
+    range: DpRange,
 }
 
 impl DatapathRegistry {
@@ -207,7 +378,7 @@ impl DatapathRegistry {
         let id = DpId(self.names.len() as u32);
         self.names.push(name);
         self.fmts.push(fmt);
-        self.counters.push(DpCounters::default());
+        self.slots.push(Slot::default());
         Ok(Datapath { id, fmt })
     }
 
@@ -233,23 +404,27 @@ impl DatapathRegistry {
     }
 
     pub fn counters(&self, dp: DpId) -> Option<&DpCounters> {
-        self.counters.get(dp.0 as usize)
+        self.slots.get(dp.0 as usize).map(|s| &s.counters)
     }
 
     pub fn counters_mut(&mut self, dp: DpId) -> Option<&mut DpCounters> {
-        self.counters.get_mut(dp.0 as usize)
+        self.slots.get_mut(dp.0 as usize).map(|s| &mut s.counters)
     }
 
-    /// Zeroes all counters, keeping the datapaths.
+    /// The range of the words datapath `dp` produced.
+    pub fn range(&self, dp: DpId) -> Option<&DpRange> {
+        self.slots.get(dp.0 as usize).map(|s| &s.range)
+    }
+
+    /// Zeroes all counters and ranges, keeping the datapaths.
     pub fn reset(&mut self) {
-        self.counters
-            .iter_mut()
-            .for_each(|c| *c = DpCounters::default());
+        self.slots.iter_mut().for_each(|s| *s = Slot::default());
     }
 
     /// Adds the counters of a registry with the same datapaths (e.g. one
-    /// clone per worker thread). Datapaths are matched by name; names that
-    /// `other` has and `self` lacks are returned as an error.
+    /// clone per worker thread) and widens the ranges to the union of both.
+    /// Datapaths are matched by name; names that `other` has and `self`
+    /// lacks are returned as an error.
     pub fn merge(&mut self, other: &DatapathRegistry) -> Result<(), FxError> {
         for (i, n) in other.names.iter().enumerate() {
             let j = match self.names.get(i) {
@@ -260,8 +435,9 @@ impl DatapathRegistry {
                     .position(|m| m == n)
                     .ok_or_else(|| FxError::UnknownDatapath(n.clone()))?,
             };
-            let o = other.counters[i];
-            self.counters[j].merge(&o);
+            let o = other.slots[i];
+            self.slots[j].counters.merge(&o.counters);
+            self.slots[j].range.merge(&o.range);
         }
         Ok(())
     }
@@ -271,32 +447,26 @@ impl DatapathRegistry {
         self.names
             .iter()
             .zip(&self.fmts)
-            .zip(&self.counters)
-            .map(|((n, f), c)| (n.as_str(), *f, *c))
+            .zip(&self.slots)
+            .map(|((n, f), s)| (n.as_str(), *f, s.counters))
     }
 
     /// Name-ordered report.
     pub fn report(&self) -> BTreeMap<String, DatapathReport> {
         self.iter()
-            .map(|(n, f, c)| {
-                (
-                    n.to_string(),
-                    DatapathReport {
-                        fmt: f,
-                        counters: c,
-                    },
-                )
-            })
+            .zip(&self.slots)
+            .map(|((n, f, c), s)| (n.to_string(), DatapathReport::new(f, c, &s.range)))
             .collect()
     }
 }
 
 impl EventSink for DatapathRegistry {
     #[inline]
-    fn record(&mut self, dp: DpId, st: Status, mode: Overflow) {
+    fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow) {
         // A handle from another registry is ignored rather than panicking.
-        if let Some(c) = self.counters.get_mut(dp.0 as usize) {
-            c.record(st, mode);
+        if let Some(s) = self.slots.get_mut(dp.0 as usize) {
+            s.counters.record(st, mode);
+            s.range.record(raw);
         }
     }
 }
@@ -361,5 +531,89 @@ mod tests {
         let mut unknown = DatapathRegistry::new();
         unknown.register("zzz", QFormat::signed(8, 4)).unwrap();
         assert!(reg.merge(&unknown).is_err());
+    }
+
+    #[test]
+    fn range_analysis_of_the_words_seen() {
+        let mut reg = DatapathRegistry::new();
+        // S8.4: raw in [-128, 127], 3 integer bits + sign.
+        let f = QFormat::signed(12, 4).with_rounding(Rounding::HalfEven);
+        let dp = reg.register("x", f).unwrap();
+        let v = |x: f64| Fx::from_f64(x, f).unwrap().0;
+        let empty = reg.report()["x"].clone();
+        assert_eq!(empty.max_abs, None);
+        assert_eq!(empty.int_bits_needed, None);
+        assert_eq!(empty.frac_bits_used, None);
+        assert_eq!(empty.int_bits, 8);
+        // 2.5 + 0.5 = 3.0, -1.5 - 0.5 = -2.0, 0.25 + 0 = 0.25, 0 + 0 = 0
+        dp.add(v(2.5), v(0.5), &mut reg);
+        dp.add(v(-1.5), v(-0.5), &mut reg);
+        dp.add(v(0.25), v(0.0), &mut reg);
+        dp.add(v(0.0), v(0.0), &mut reg);
+        let r = reg.report()["x"].clone();
+        assert_eq!(r.max_abs, Some(3.0));
+        assert_eq!(r.min_abs, Some(0.25));
+        // 3.0 needs 2 magnitude bits + sign.
+        assert_eq!(r.int_bits_needed, Some(3));
+        assert_eq!(r.headroom_bits, Some(5));
+        // The lowest bit set is 2^-2: two of four fraction bits changed a result.
+        assert_eq!(r.frac_bits_used, Some(2));
+        let mut neg = DpRange::default();
+        neg.record(-63);
+        assert_eq!(neg.magnitude_bits(), 6);
+        neg.record(64);
+        assert_eq!(neg.magnitude_bits(), 7);
+        // Saturation clips the words: the need is reported as at least one bit more.
+        dp.mul(v(100.0), v(100.0), &mut reg);
+        let s = reg.report()["x"].clone();
+        assert_eq!(s.counters.saturations, 1);
+        assert_eq!(s.int_bits_needed, Some(9));
+        assert_eq!(s.headroom_bits, Some(-1));
+        assert!(s.overflowed());
+        // An unsigned format has no sign bit to count.
+        let u = reg.register("u", QFormat::unsigned(8, 8)).unwrap();
+        u.requantise(v(0.5), &mut reg);
+        let ur = reg.report()["u"].clone();
+        assert_eq!((ur.int_bits, ur.int_bits_needed), (0, Some(0)));
+        assert_eq!(ur.frac_bits_used, Some(1));
+    }
+
+    #[test]
+    fn merged_ranges_are_the_range_of_the_union() {
+        let f = QFormat::signed(16, 8);
+        let mut a = DatapathRegistry::new();
+        let dp = a.register("x", f).unwrap();
+        let mut b = a.clone();
+        let mut c = a.clone();
+        let w = |r: i128| Fx::from_raw(r, f).unwrap();
+        let zero = w(0);
+        dp.add(w(300), zero, &mut a); // 300 = 0b1_0010_1100
+        dp.add(w(-7), zero, &mut a);
+        dp.add(w(-1000), zero, &mut b);
+        dp.add(w(2), zero, &mut b);
+        dp.add(w(0), zero, &mut c);
+        let mut all = DatapathRegistry::new();
+        all.register("x", f).unwrap();
+        for r in [300, -7, -1000, 2, 0] {
+            dp.add(w(r), zero, &mut all);
+        }
+        let mut m = a.clone();
+        m.merge(&b).unwrap();
+        m.merge(&c).unwrap();
+        assert_eq!(m.range(dp.id), all.range(dp.id));
+        assert_eq!(m.report(), all.report());
+        let r = &m.report()["x"];
+        assert_eq!(r.max_abs, Some(1000.0 / 256.0));
+        assert_eq!(r.min_abs, Some(2.0 / 256.0));
+        assert_eq!(r.frac_bits_used, Some(8));
+        // Merging an empty registry changes nothing; reset empties the range.
+        let mut e = a.clone();
+        e.reset();
+        let before = a.report();
+        a.merge(&e).unwrap();
+        assert_eq!(a.range(dp.id).unwrap().max_abs_raw, 300);
+        assert_eq!(a.report()["x"].max_abs, before["x"].max_abs);
+        assert_eq!(e.range(dp.id), Some(&DpRange::default()));
+        assert_eq!(e.report()["x"].min_abs, None);
     }
 }

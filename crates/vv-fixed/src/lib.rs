@@ -8,7 +8,8 @@
 //! * [`Fx`] — a raw word with its format, the ergonomic face of [`arith`].
 //! * [`Datapath`], [`DatapathRegistry`], [`DpCounters`] — named result
 //!   formats whose overflow / saturation / wrap / rounding events are counted
-//!   cheaply, so a report can say where precision ran out.
+//!   cheaply, and whose result ranges are recorded ([`DpRange`]), so a report
+//!   can say where precision ran out and how many bits each word needs.
 //! * [`lut`] — reciprocal, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -49,7 +50,7 @@ mod wide;
 
 pub use arith::Status;
 pub use counters::{
-    Datapath, DatapathRegistry, DatapathReport, DpCounters, DpId, EventSink, NoCount,
+    Datapath, DatapathRegistry, DatapathReport, DpCounters, DpId, DpRange, EventSink, NoCount,
 };
 pub use format::{
     FormatError, Overflow, QFormat, Rounding, MAX_FRAC_BITS, MAX_TOTAL_BITS, MIN_FRAC_BITS,

@@ -660,6 +660,17 @@ impl<'a> Setup<'a> {
 
 /// Renders `scene` with the bit-true model at architecture `arch` (validated by its loader).
 pub fn render(scene: &Scene, arch: &ArchConfig) -> Result<Render, FxError> {
+    render_observed(scene, arch, &mut vv_fixed::NoCount)
+}
+
+/// [`render`], with every datapath event of the frame (after host setup) also given to
+/// `observer`: each result word and status, and each function unit's input and output
+/// (`EventSink::lut`), e.g. for a test that checks a LUT's error inside the pipeline.
+pub fn render_observed<O: EventSink>(
+    scene: &Scene,
+    arch: &ArchConfig,
+    observer: &mut O,
+) -> Result<Render, FxError> {
     let mut reg = DatapathRegistry::new();
     let setup = Setup::new(scene, arch, &mut reg)?;
     let n = setup.pixels();
@@ -670,7 +681,7 @@ pub fn render(scene: &Scene, arch: &ArchConfig) -> Result<Render, FxError> {
         n: Counters::default(),
         children: Vec::new(),
         leaves: Vec::new(),
-        reg,
+        reg: (reg, observer),
         setup: &setup,
     };
     let root = setup.root(&mut f.reg);
@@ -682,14 +693,15 @@ pub fn render(scene: &Scene, arch: &ArchConfig) -> Result<Render, FxError> {
     Ok(Render {
         image,
         counters: f.n,
-        fixed_point: f.reg.report(),
+        fixed_point: f.reg.0.report(),
     })
 }
 
 /// The functional model's state: the accumulator's pixels and the done-tree.
-struct Functional<'s, 'a> {
+struct Functional<'s, 'a, O: EventSink> {
     setup: &'s Setup<'a>,
-    reg: DatapathRegistry,
+    /// The frame's registry and the caller's observer (both see every event).
+    reg: (DatapathRegistry, O),
     px: Vec<Pixel>,
     done: Vec<bool>,
     tree: DoneTree,
@@ -699,7 +711,7 @@ struct Functional<'s, 'a> {
     leaves: Vec<Leaf>,
 }
 
-impl Functional<'_, '_> {
+impl<O: EventSink> Functional<'_, '_, O> {
     fn visit(&mut self, mut node: Node) {
         self.n.nodes_visited += 1;
         if self.tree.all_done(node.x0, node.y0, node.size) {

@@ -66,7 +66,8 @@ pub fn eye_depth<S: EventSink>(
     let b = counted(d, arith::mul(map.tz, &f, sz, &szf, &f), sink);
     let den = counted(d, arith::sub(map.zz, &f, b, &f, &f), sink);
     let (r, st) = u.recip_unit.eval_raw(den);
-    u.recip.count(st, sink);
+    u.recip.count(r, st, sink);
+    sink.lut(u.recip.id, den, r);
     counted(d, arith::mul(num, &f, r, &u.recip.fmt, &f), sink)
 }
 
@@ -98,7 +99,8 @@ pub fn segment_transparency<S: EventSink>(
     );
     let nx = counted(&u.exp_arg, arith::neg(x.max(0), &e, &e), sink);
     let (t, st) = u.exp2_unit.eval_raw(nx);
-    u.transparency.count(st, sink);
+    u.transparency.count(t, st, sink);
+    sink.lut(u.transparency.id, nx, t);
     t.min(one(&u.transparency.fmt))
 }
 

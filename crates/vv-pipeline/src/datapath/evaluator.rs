@@ -169,7 +169,7 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
     let mut err = q.err;
     for k in 0..10 {
         let (r, st) = arith::requantise(exact[k], &fine, &u.coeff.fmt);
-        u.coeff.count(st, sink);
+        u.coeff.count(r, st, sink);
         if st.inexact {
             err += WEIGHT[k];
         }
@@ -209,7 +209,7 @@ pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQu
         let mut out = [0i128; 10];
         for k in 0..10 {
             let (r, st) = arith::shr(v[k], &fmt, n, &fmt);
-            u.coeff.count(st, sink);
+            u.coeff.count(r, st, sink);
             if st.inexact {
                 err += WEIGHT[k];
             }
@@ -344,6 +344,7 @@ pub fn perturbation_term<S: EventSink>(
     }
     let (pm, i4) = shr_dir(fm * m3, p, mag_up);
     u.pert.count(
+        pm,
         Status {
             overflow: false,
             inexact: i1 | i2 | i3 | i4,
@@ -376,7 +377,7 @@ pub fn perturbation_term<S: EventSink>(
             },
         )
     };
-    u.pert_align.count(st, sink);
+    u.pert_align.count(finish(mag), st, sink);
     finish(mag)
 }
 

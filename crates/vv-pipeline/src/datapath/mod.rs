@@ -84,11 +84,12 @@ impl Units {
 pub(crate) fn quant<S: EventSink>(dp: &Datapath, x: f64, sink: &mut S) -> i128 {
     match dp.fmt.from_f64(x) {
         Ok((r, st)) => {
-            dp.count(st, sink);
+            dp.count(r, st, sink);
             r
         }
         Err(_) => {
             dp.count(
+                0,
                 Status {
                     overflow: true,
                     inexact: false,
@@ -103,6 +104,6 @@ pub(crate) fn quant<S: EventSink>(dp: &Datapath, x: f64, sink: &mut S) -> i128 {
 /// Runs a raw-level vv-fixed operation and counts its status on `dp`.
 #[inline]
 pub(crate) fn counted<S: EventSink>(dp: &Datapath, r: (i128, Status), sink: &mut S) -> i128 {
-    dp.count(r.1, sink);
+    dp.count(r.0, r.1, sink);
     r.0
 }
