@@ -120,6 +120,11 @@ enum Cmd {
         /// it, e.g. `cycle.pipelines=2` (repeatable).
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
+        /// With an architecture file: run the range analysis of every datapath on this scene
+        /// with the bit-true model at a small size (the longer side 64 pixels) and print it;
+        /// no image is written.
+        #[arg(long)]
+        scene: Option<PathBuf>,
     },
     /// Compare two PNG images of the same size: PSNR, max/mean error, SSIM.
     Compare {
@@ -213,7 +218,12 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             arch,
             golden,
         } => cmd_render::render(&scene, model, &out, &arch, &golden),
-        Cmd::Check { file, arch, set } => cmd_check::check(&file, arch, &set),
+        Cmd::Check {
+            file,
+            arch,
+            set,
+            scene,
+        } => cmd_check::check(&file, arch, &set, scene.as_deref()),
         Cmd::Compare {
             a,
             b,

@@ -161,6 +161,11 @@ pub(crate) fn markdown(r: &RunReport) -> String {
         let saved: Vec<String> = s.saved.iter().map(|(k, v)| format!("{k} {v}")).collect();
         let _ = writeln!(m, "| {n} | {} | {} |", s.enabled, saved.join(", "));
     }
+    let _ = writeln!(
+        m,
+        "\n## Range analysis (fixed point, the cycle model's words)\n\n{}",
+        range_table(&c.fixed_point.datapaths)
+    );
     let w = &c.work;
     let _ = writeln!(m, "\n## Work\n\n| counter | value |\n|---|---|");
     for (k, v) in [
@@ -178,6 +183,55 @@ pub(crate) fn markdown(r: &RunReport) -> String {
         ("cache misses", w.texture.cache_misses),
     ] {
         let _ = writeln!(m, "| {k} | {v} |");
+    }
+    m
+}
+
+/// A format as `S32 f16` (signed, 32 bits, 16 fraction bits) or `U15 f14`.
+fn format_name(f: &vv_fixed::QFormat) -> String {
+    let s = if f.signed { 'S' } else { 'U' };
+    format!("{s}{} f{}", f.total_bits, f.frac_bits)
+}
+
+/// The range analysis of every datapath as a markdown table (report.md, `vvsim check
+/// --scene`): the format, the largest and smallest non-zero magnitudes seen, the integer bits
+/// they need against the configured ones, the headroom, the fraction bits that changed a
+/// result, and a flag on every datapath that saturated or wrapped.
+pub(crate) fn range_table(
+    dps: &std::collections::BTreeMap<String, vv_fixed::DatapathReport>,
+) -> String {
+    use std::fmt::Write;
+    let mut m = String::from(
+        "| datapath | format | ops | max_abs | min_abs | int bits needed / configured | headroom (bits) | frac bits used / configured | overflows |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let opt = |v: Option<f64>| v.map_or("—".to_string(), |x| format!("{x:.4e}"));
+    let int = |v: Option<i32>| v.map_or("—".to_string(), |x| x.to_string());
+    for (name, r) in dps {
+        let lower = if r.overflowed() { "≥ " } else { "" };
+        let flag = if r.counters.saturations > 0 || r.counters.wraps > 0 {
+            format!(
+                "**{} saturated, {} wrapped**",
+                r.counters.saturations, r.counters.wraps
+            )
+        } else {
+            "0".to_string()
+        };
+        let head = match r.headroom_bits {
+            Some(h) if r.overflowed() => format!("≤ {h}"),
+            h => int(h),
+        };
+        let _ = writeln!(
+            m,
+            "| {name} | {} | {} | {} | {} | {lower}{} / {} | {head} | {} / {} | {flag} |",
+            format_name(&r.fmt),
+            r.counters.ops,
+            opt(r.max_abs),
+            opt(r.min_abs),
+            int(r.int_bits_needed),
+            r.int_bits,
+            int(r.frac_bits_used),
+            r.fmt.frac_bits,
+        );
     }
     m
 }
