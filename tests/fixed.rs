@@ -22,18 +22,49 @@ fn fixed(s: &Scene, arch: &ArchConfig) -> vv_pipeline::Render {
     vv_pipeline::render(s, arch).unwrap()
 }
 
+/// Fixed (baseline) vs float at 40×40 on every shipped scene: the floor on PSNR and the
+/// ceiling on the largest channel difference, set just below / at today's measured values
+/// (measured in the comment) so that a datapath change that costs accuracy fails here, not
+/// only a change that costs 25 dB. Raise a floor when the datapath improves; lower one only
+/// with the reason in the commit message.
+const BASELINE_40: [(&str, f64, u8); 8] = [
+    // (scene, min PSNR dB, max level difference)   measured: PSNR, max
+    ("sphere", 78.5, 1),             // 78.92 dB, 1
+    ("quadrics", 72.0, 1),           // 72.64 dB, 1
+    ("freeform", 49.3, 1),           // 49.74 dB, 1
+    ("cloud", 53.8, 1),              // 54.26 dB, 1
+    ("figure4", 66.5, 1),            // 66.95 dB, 1
+    ("figure4-untextured", 71.3, 1), // 71.72 dB, 1
+    ("fog", 65.8, 2),                // 66.19 dB, 2
+    ("offscreen", 53.6, 3),          // 54.06 dB, 3
+];
+
 #[test]
 fn baseline_is_visually_lossless_and_narrow_is_not() {
     let (base, narrow) = (ArchConfig::baseline(), ArchConfig::narrow());
     let mut worse = 0;
-    for name in SCENES {
+    assert_eq!(
+        BASELINE_40.map(|t| t.0),
+        SCENES,
+        "one floor per shipped scene"
+    );
+    for (name, min_psnr, max_levels) in BASELINE_40 {
         let s = scene(name, 40);
         let g = vv_ref::render(&s, &base.algorithm);
         let b = fixed(&s, &base);
         let n = fixed(&s, &narrow);
         let (pb, pn) = (psnr(&g.image, &b.image), psnr(&g.image, &n.image));
-        eprintln!("{name}: baseline {pb:.2} dB, narrow {pn:.2} dB");
+        let mb = max_level_diff(&g.image, &b.image);
+        eprintln!("{name}: baseline {pb:.2} dB max {mb}, narrow {pn:.2} dB");
         assert!(pb >= 40.0, "{name}: baseline PSNR {pb:.2} dB < 40 dB");
+        assert!(
+            pb >= min_psnr,
+            "{name}: baseline PSNR {pb:.2} dB < {min_psnr} dB (today's floor)"
+        );
+        assert!(
+            mb <= max_levels,
+            "{name}: baseline max difference {mb} > {max_levels} levels (today's ceiling)"
+        );
         let (eb, en) = (mse(&g.image, &b.image), mse(&g.image, &n.image));
         assert!(en > eb, "{name}: narrow MSE {en:e} <= baseline {eb:e}");
         if pn < pb - 6.0 {
