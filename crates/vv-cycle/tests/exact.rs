@@ -85,7 +85,7 @@ const SCENES: [&str; 8] = [
 
 #[test]
 fn every_scene_every_arch_bit_exact_bounded_and_smart_equals_naive() {
-    for a in ["baseline", "narrow", "minimal", "wide"] {
+    for a in ["baseline", "narrow", "minimal", "wide", "lean"] {
         let smart = arch(a);
         let mut naive = smart.clone();
         naive.cycle.skips.smart_ticking = false;
