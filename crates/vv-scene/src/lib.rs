@@ -147,6 +147,21 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// The image files the scene's textures read (resolved against `base`, the scene file's
+    /// folder): inputs no output may overwrite.
+    pub fn layer_files(&self, base: &Path) -> Vec<PathBuf> {
+        self.def
+            .textures
+            .iter()
+            .flat_map(|t| match &t.source {
+                def::TextureSource::Images { files } => {
+                    files.iter().map(|f| resolve_path(base, f)).collect()
+                }
+                _ => Vec::new(),
+            })
+            .collect()
+    }
+
     /// Reads, parses, validates and resolves a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();

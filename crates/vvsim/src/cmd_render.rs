@@ -1,7 +1,9 @@
 //! `vvsim render`: one model's image and, beside it, a .json of its work counters.
 
 use crate::io::{guard_output, write_atomic};
-use crate::load::{fixed_arch, golden_config, load_arch, load_scene, DEFAULT_SCENE_NAME};
+use crate::load::{
+    fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
+};
 use crate::{fail, ArchArgs, Fail, GoldenArgs, Model, SceneArgs};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -31,13 +33,15 @@ pub(crate) fn render(
     if out.extension().and_then(|e| e.to_str()) != Some("png") {
         return Err(fail(format!("--out {}: must end in .png", out.display())));
     }
-    let inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
-    guard_output(out, &inputs)?;
-    let json_path = out.with_extension("json");
-    guard_output(&json_path, &inputs)?;
     let (arch, arch_name) = load_arch(arch_args)?;
     let overrides = arch_args.set.as_slice();
     let scene = load_scene(args)?;
+    // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
+    let files = input_files(args, arch_args, &scene);
+    let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
+    guard_output(out, &inputs)?;
+    let json_path = out.with_extension("json");
+    guard_output(&json_path, &inputs)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let name = args
         .scene

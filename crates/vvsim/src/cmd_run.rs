@@ -3,7 +3,9 @@
 
 use crate::failure::check_bit_exact;
 use crate::io::{guard_output, write_atomic, write_cost_map, write_heatmap};
-use crate::load::{fixed_arch, golden_config, load_arch, load_scene, DEFAULT_SCENE_NAME};
+use crate::load::{
+    fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
+};
 use crate::report::markdown;
 use crate::simulate::{simulate, PointInputs, Truth};
 use crate::{fail, ArchArgs, Fail, GoldenArgs, SceneArgs};
@@ -24,8 +26,9 @@ pub(crate) fn run(
     let scene = load_scene(args)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let arch = fixed_arch(&arch, cfg)?;
-    let mut inputs: Vec<&Path> = args.scene.iter().map(PathBuf::as_path).collect();
-    inputs.extend(arch_args.arch.as_deref());
+    // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
+    let files = input_files(args, arch_args, &scene);
+    let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
     let outputs = [
         "image.png",
         "float.png",

@@ -4,15 +4,37 @@
 use crate::{fail, Fail};
 use std::path::Path;
 
-/// Refuses to write an output over the scene it was made from.
+/// The identity of an existing file: its canonical path (symlinks resolved) and, on Unix, its
+/// device and inode (hard links).
+fn identity(p: &Path) -> Option<(std::path::PathBuf, Option<(u64, u64)>)> {
+    let canon = std::fs::canonicalize(p).ok()?;
+    #[cfg(unix)]
+    let inode = {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata(&canon).ok().map(|m| (m.dev(), m.ino()))
+    };
+    #[cfg(not(unix))]
+    let inode = None;
+    Some((canon, inode))
+}
+
+/// Refuses to write an output over any file the invocation reads (scene, architecture,
+/// texture layers, sweep files), compared by canonical path and by inode, so neither a
+/// symlink nor a hard link can make an output overwrite an input.
 pub(crate) fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
-    let canon = |p: &Path| std::fs::canonicalize(p).ok();
-    if let Some(o) = canon(out) {
-        if inputs.iter().any(|i| canon(i).as_ref() == Some(&o)) {
-            return Err(fail(format!(
-                "{}: refusing to overwrite an input file",
-                out.display()
-            )));
+    let Some((o, oi)) = identity(out) else {
+        // Nothing exists there yet: it cannot be an input.
+        return Ok(());
+    };
+    for i in inputs {
+        if let Some((c, ci)) = identity(i) {
+            if c == o || (oi.is_some() && ci == oi) {
+                return Err(fail(format!(
+                    "{}: refusing to overwrite an input file ({})",
+                    out.display(),
+                    i.display()
+                )));
+            }
         }
     }
     Ok(())

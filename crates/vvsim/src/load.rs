@@ -121,3 +121,17 @@ pub(crate) fn fixed_arch(arch: &ArchConfig, cfg: GoldenConfig) -> Result<ArchCon
     })?;
     Ok(a)
 }
+
+/// Every file an invocation on this scene and architecture reads: the scene file, the
+/// architecture file and the scene's texture layers.
+pub(crate) fn input_files(args: &SceneArgs, arch: &ArchArgs, scene: &Scene) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = args.scene.iter().cloned().collect();
+    v.extend(arch.arch.iter().cloned());
+    let base = args
+        .scene
+        .as_ref()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_default();
+    v.extend(scene.layer_files(&base));
+    v
+}
