@@ -131,3 +131,51 @@ fn the_architecture_file_is_never_an_output() {
         &png,
     );
 }
+
+#[test]
+fn outputs_are_checked_before_any_model_runs_and_leave_nothing_behind() {
+    let d = tmpdir("ow-partial");
+    // An output path that is a folder: refused up front (exit 2), nothing written.
+    let out = d.join("out");
+    std::fs::create_dir_all(out.join("report.json")).unwrap();
+    let o = vvsim(&[
+        "run",
+        "--no-truth",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("report.json") && err.contains("is a directory"),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        left,
+        vec![std::ffi::OsString::from("report.json")],
+        "{left:?}"
+    );
+    // A folder the run would create under a file: refused, and no folder is left.
+    let file = d.join("plain");
+    std::fs::write(&file, b"x").unwrap();
+    let o = vvsim(&[
+        "run",
+        "--no-truth",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        file.join("sub").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+}

@@ -37,9 +37,15 @@ impl Frame {
         let img = image::RgbImage::from_raw(self.width, self.height, self.to_rgb8())
             .ok_or_else(|| "frame size does not match its data".to_string())?;
         let tmp = tmp_path(path);
-        img.save_with_format(&tmp, image::ImageFormat::Png)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+        let done = img
+            .save_with_format(&tmp, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
+            .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
+        done.map_err(|e| {
+            // The temporary file does not outlive a failure.
+            let _ = std::fs::remove_file(&tmp);
+            format!("{}: {e}", path.display())
+        })
     }
 }
 

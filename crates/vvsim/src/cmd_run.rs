@@ -2,7 +2,7 @@
 //! configuration and the report.
 
 use crate::failure::check_bit_exact;
-use crate::io::{guard_output, write_atomic, write_cost_map, write_heatmap};
+use crate::io::{check_writable, guard_output, write_atomic, write_cost_map, write_heatmap};
 use crate::load::{
     fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
 };
@@ -40,9 +40,20 @@ pub(crate) fn run(
         "report.json",
         "report.md",
     ];
+    // Every output path is checked before any model runs; a folder this run created is
+    // removed again when a check fails.
+    let created = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
-    for f in outputs {
-        guard_output(&out.join(f), &inputs)?;
+    let checked = outputs.iter().try_for_each(|f| {
+        let p = out.join(f);
+        guard_output(&p, &inputs)?;
+        check_writable(&p)
+    });
+    if let Err(e) = checked {
+        if created {
+            let _ = std::fs::remove_dir(out);
+        }
+        return Err(e);
     }
     let (w, h) = (scene.camera.width, scene.camera.height);
     let name = args

@@ -40,12 +40,31 @@ pub(crate) fn guard_output(out: &Path, inputs: &[&Path]) -> Result<(), Fail> {
     Ok(())
 }
 
-/// Writes text atomically: a temporary sibling, then a rename.
+/// Checks, before any model runs, that an output can be written at `path`: not a folder,
+/// and its folder takes a file (a probe, removed at once).
+pub(crate) fn check_writable(path: &Path) -> Result<(), Fail> {
+    if path.is_dir() {
+        return Err(fail(format!(
+            "{}: is a directory, not an output file",
+            path.display()
+        )));
+    }
+    let probe = vv_scene::frame::tmp_path(path);
+    std::fs::write(&probe, b"")
+        .map_err(|e| fail(format!("{}: cannot be written: {e}", path.display())))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Writes text atomically: a temporary sibling, then a rename; the temporary file does not
+/// outlive a failure.
 pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
     let tmp = vv_scene::frame::tmp_path(path);
-    std::fs::write(&tmp, text).map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    Ok(())
+    let done = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
+    done.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(format!("{}: {e}", path.display()))
+    })
 }
 
 pub(crate) fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
@@ -69,11 +88,20 @@ fn heatmap_rgb(a: &[u8], b: &[u8]) -> Vec<u8> {
 pub(crate) fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> Result<(), Fail> {
     let img = image::RgbImage::from_raw(w, h, heatmap_rgb(a, b))
         .ok_or_else(|| fail("heatmap size mismatch".into()))?;
+    save_png(&img, path)
+}
+
+/// Saves a PNG atomically; the temporary file does not outlive a failure.
+fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), Fail> {
     let tmp = vv_scene::frame::tmp_path(path);
-    img.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    Ok(())
+    let done = img
+        .save_with_format(&tmp, image::ImageFormat::Png)
+        .map_err(|e| e.to_string())
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
+    done.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        fail(format!("{}: {e}", path.display()))
+    })
 }
 
 /// Per-pixel cost (node visits at pixel level) as a heatmap, black → red → yellow → white at
@@ -83,11 +111,7 @@ pub(crate) fn write_cost_map(path: &Path, cost: &[u32], w: u32, h: u32) -> Resul
     let rgb: Vec<u8> = cost.iter().flat_map(|&c| ramp(c as f64 / max)).collect();
     let img = image::RgbImage::from_raw(w, h, rgb)
         .ok_or_else(|| fail("cost map size mismatch".into()))?;
-    let tmp = vv_scene::frame::tmp_path(path);
-    img.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    std::fs::rename(&tmp, path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
-    Ok(())
+    save_png(&img, path)
 }
 
 /// The colour ramp of heatmaps: t ∈ [0, 1] from black through red and yellow to white.
