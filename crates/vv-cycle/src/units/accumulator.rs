@@ -22,7 +22,7 @@
 
 use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::msg::Msg;
-use crate::share::{owns, Mapping, Share};
+use crate::share::{owns, tile_index, Mapping, Share};
 use std::collections::VecDeque;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::datapath::accumulator::Pixel;
@@ -83,6 +83,7 @@ pub struct Accumulator<'s, 'a> {
     /// Resolve may start at this cycle (the pipeline has drained).
     resolve_from: u64,
     resolved: bool,
+    /// Pixels this pipeline resolves: its tiles', counted when the frame ends.
     own_pixels: u64,
     /// Dynamic mapping: the tiles this pipeline was given (from the tile markers).
     assigned: Vec<u32>,
@@ -109,10 +110,6 @@ impl<'s, 'a> Accumulator<'s, 'a> {
         let (w, h) = (setup.width, setup.height);
         let tiles_x = w.div_ceil(share.tile);
         let tiles = (tiles_x * h.div_ceil(share.tile)) as usize;
-        let own_pixels = (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .filter(|&(x, y)| owns(share, x, y, 1, w, h))
-            .count() as u64;
         Accumulator {
             setup,
             links,
@@ -134,11 +131,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             resolve: None,
             resolve_from: 0,
             resolved: false,
-            own_pixels: if share.mapping == Mapping::Dynamic {
-                0
-            } else {
-                own_pixels
-            },
+            own_pixels: 0,
             assigned: Vec::new(),
             counters: Counters::default(),
             reg,
@@ -163,11 +156,9 @@ impl<'s, 'a> Accumulator<'s, 'a> {
     }
 
     fn tile_of(&self, pixel: usize) -> u32 {
-        let (x, y) = (
-            pixel as u32 % self.setup.width,
-            pixel as u32 / self.setup.width,
-        );
-        (y / self.share.tile) * self.tiles_x + x / self.share.tile
+        let (w, t) = (self.setup.width, self.share.tile);
+        let (x, y) = (pixel as u32 % w, pixel as u32 / w);
+        tile_index(x / t, y / t, w, t)
     }
 
     /// Pixels of tile `t` inside the image.
@@ -349,10 +340,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     }
                 }
             }
-            Msg::TileStart { tile } => {
-                self.assigned.push(tile);
-                self.own_pixels += self.tile_pixels(tile);
-            }
+            Msg::TileStart { tile } => self.assigned.push(tile),
             Msg::EndOfFrame => {
                 // The resolve starts once the pipeline has drained: on-chip tiles first,
                 // then untouched ones, then those written back.
@@ -365,6 +353,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     .filter(|&t| self.owns_tile(t))
                     .collect();
                 order.sort_by_key(|&t| rank(self.state[t as usize]));
+                self.own_pixels = order.iter().map(|&t| self.tile_pixels(t)).sum();
                 self.resolve = Some((order, 0, 0));
                 self.resolve_from = now + lat;
             }
