@@ -90,6 +90,12 @@ pub struct CycleRun {
     pub fixed_point: BTreeMap<String, DatapathReport>,
     /// Node visits at pixel level per pixel (row-major), the cost map.
     pub cost: Vec<u32>,
+    /// Per pixel (row-major), the cycle its final value was written by the accumulator of
+    /// its pipeline: the last segment or hit that changed it left the accumulator's
+    /// pipeline (0: no item reached it; it holds the background). The completion map.
+    pub completion: Vec<u64>,
+    /// The engine's samples, every `sample_every` cycles ([`run_sampled`]; empty otherwise).
+    pub samples: Vec<vv_sim::Sample>,
 }
 
 /// Every unit of the model (one engine hosts one unit type; an enum keeps them concrete so
@@ -291,6 +297,16 @@ pub fn run_with(
     setup: &Setup<'_>,
     observers: &mut [&mut dyn vv_sim::Observer<Msg>],
 ) -> Result<CycleRun, SimError> {
+    run_sampled(setup, observers, None)
+}
+
+/// [`run_with`], the engine also sampling link occupancies and unit counters every
+/// `sample_every` cycles (`CycleRun::samples`; read-only like an observer).
+pub fn run_sampled(
+    setup: &Setup<'_>,
+    observers: &mut [&mut dyn vv_sim::Observer<Msg>],
+    sample_every: Option<u64>,
+) -> Result<CycleRun, SimError> {
     let cfg = setup.arch.cycle;
     let u = cfg.units;
     let mut e: Engine<Msg, Hw<'_, '_>> = Engine::new(EngineConfig {
@@ -300,7 +316,7 @@ pub fn run_with(
             TickMode::Naive
         },
         watchdog_cycles: watchdog_cycles(setup),
-        sample_every: None,
+        sample_every,
     });
     // Phase 1: links.
     let pipes = (0..cfg.pipelines)
@@ -396,6 +412,7 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
     let mut work = Work::default();
     let mut image = Frame::new(setup.width, setup.height);
     let mut cost = vec![0u32; setup.pixels()];
+    let mut completion = vec![0u64; setup.pixels()];
     let mut reg = setup.registry.clone();
     let mut units = BTreeMap::new();
     for (hw, st) in e.units().iter().zip(&stats.units) {
@@ -448,6 +465,7 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
             let i = accs.iter().position(|a| a.owns_pixel(k)).unwrap_or(0);
             // The accumulators' resolve, counted with the run's events.
             image.rgb[k] = setup.resolve(&accs[i].pixels[k], &mut reg);
+            completion[k] = accs[i].written[k];
         }
     }
     CycleRun {
@@ -458,5 +476,7 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
         units,
         fixed_point: reg.report(),
         cost,
+        completion,
+        samples: e.samples().to_vec(),
     }
 }

@@ -63,6 +63,9 @@ pub struct Accumulator<'s, 'a> {
     pub done: Vec<bool>,
     /// Per pixel, the cycle its last item entered the pipeline (+1; 0 = never).
     last_entry: Vec<u64>,
+    /// Per pixel, the cycle its value was last written by an item at the pipeline's end
+    /// (0 = never): the completion map. Recorded only, read by nothing in the model.
+    pub written: Vec<u64>,
     /// The cycle the last item entered (+1).
     entered: u64,
     /// Done messages: (ready cycle, x, y).
@@ -118,6 +121,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             pixels: vec![setup.pixel_state(); setup.pixels()],
             done: vec![false; setup.pixels()],
             last_entry: vec![0; setup.pixels()],
+            written: vec![0; setup.pixels()],
             entered: 0,
             outgoing: VecDeque::with_capacity(p.done_buffer as usize),
             tiles_x,
@@ -315,6 +319,8 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     self.dropped_in_flight += 1;
                     return (true, None);
                 }
+                // Its T and C are written when it leaves the `latency`-stage pipeline.
+                self.written[i] = now + lat - 1;
                 match w.leaf {
                     Leaf::Segment { .. } => {
                         self.segments += 1;
