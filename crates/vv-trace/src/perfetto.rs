@@ -4,7 +4,15 @@
 //! starved and idle cycles are the gaps), one counter track per link with its end-of-cycle
 //! occupancy in words. Timestamps are cycles (the viewer shows one cycle as 1 µs); the clock
 //! is in `otherData`.
+//!
+//! Flow arrows ([`PerfettoWriter::with_flows`]): for a sample of the items a key function
+//! names (in vvsim the leaves, from subdivision to accumulator), one flow `s` → `t` … → `f`
+//! through the slices of the units that pushed or popped it. The sample is chosen by a hash
+//! of the key (independent of tick order); a point is kept only where the unit was `busy` or
+//! `stalled` in that cycle (so it binds to a slice) and inside the window. Flows are written
+//! after every slice, sorted by their first point.
 
+use std::collections::BTreeMap;
 use std::io::{self, Write};
 
 use vv_sim::observe::Run;
@@ -15,7 +23,7 @@ use crate::{split_scope, Capped, LinkCycles, Window};
 pub use crate::vcd::Written;
 
 /// An observer that writes a trace-event JSON file.
-pub struct PerfettoWriter<W: Write> {
+pub struct PerfettoWriter<W: Write, M = ()> {
     out: Capped<W>,
     window: Window,
     clock_mhz: f64,
@@ -30,13 +38,38 @@ pub struct PerfettoWriter<W: Write> {
     started: bool,
     cycles: u64,
     error: Option<io::Error>,
+    flows: Option<Flows<M>>,
+}
+
+/// What identifies an item to follow (None: not followed).
+pub type FlowKey<M> = fn(&M) -> Option<u64>;
+
+/// The flows being collected.
+struct Flows<M> {
+    key: FlowKey<M>,
+    /// Keep a key when `mix(key) % every == 0`.
+    every: u64,
+    /// Points seen in the tick being run (key, cycle): the ticking unit's.
+    pending: Vec<(u64, u64)>,
+    /// Per sampled key, its points (cycle, unit), at most one per unit in a row.
+    points: BTreeMap<u64, Vec<(u64, u32)>>,
+}
+
+/// At most this many flows are followed (a bound on memory and file size).
+pub const MAX_FLOWS: usize = 4096;
+
+/// A 64-bit mixer (splitmix64's finaliser): spreads keys so `% every` samples evenly.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }
 
 fn json(s: &str) -> String {
     serde_json::to_string(s).unwrap_or_else(|_| "\"?\"".into())
 }
 
-impl<W: Write> PerfettoWriter<W> {
+impl<W: Write, M> PerfettoWriter<W, M> {
     /// A writer to `out` of the cycles in `window` (slices clipped to it), refusing (not
     /// writing) more than `cap` bytes.
     pub fn new(out: W, window: Window, cap: u64, clock_mhz: f64, title: &str) -> Self {
@@ -55,7 +88,85 @@ impl<W: Write> PerfettoWriter<W> {
             started: false,
             cycles: 0,
             error: None,
+            flows: None,
         }
+    }
+
+    /// Also draws flow arrows for about one in `every` of the items `key` names (at most
+    /// [`MAX_FLOWS`]).
+    pub fn with_flows(mut self, key: FlowKey<M>, every: u64) -> Self {
+        self.flows = Some(Flows {
+            key,
+            every: every.max(1),
+            pending: Vec::new(),
+            points: BTreeMap::new(),
+        });
+        self
+    }
+
+    #[inline]
+    fn flow_point(&mut self, now: u64, item: &M) {
+        if let Some(f) = self.flows.as_mut() {
+            if let Some(k) = (f.key)(item) {
+                if mix(k) % f.every == 0 && self.window.contains(now) {
+                    f.pending.push((k, now));
+                }
+            }
+        }
+    }
+
+    /// The ticking unit's points of this tick: kept when its cycle is in a slice.
+    #[inline]
+    fn flow_tick(&mut self, unit: UnitId, state: State) {
+        let Some(f) = self.flows.as_mut() else {
+            return;
+        };
+        if f.pending.is_empty() {
+            return;
+        }
+        let keep = matches!(state, State::Busy | State::Stalled);
+        for (k, now) in f.pending.drain(..) {
+            if !keep {
+                continue;
+            }
+            let full = f.points.len() >= MAX_FLOWS;
+            let pts = match f.points.get_mut(&k) {
+                Some(p) => p,
+                None if full => continue,
+                None => f.points.entry(k).or_default(),
+            };
+            if pts.last().map(|&(_, u)| u) != Some(unit.0) {
+                pts.push((now, unit.0));
+            }
+        }
+    }
+
+    /// Writes the flows with two points or more, sorted by their first point.
+    fn write_flows(&mut self) -> io::Result<()> {
+        let Some(f) = self.flows.take() else {
+            return Ok(());
+        };
+        let mut list: Vec<(u64, Vec<(u64, u32)>)> =
+            f.points.into_iter().filter(|(_, p)| p.len() >= 2).collect();
+        list.sort_by_key(|(k, p)| (p[0].0, p[0].1, *k));
+        for (id, (_, pts)) in list.iter().enumerate() {
+            for (j, &(ts, u)) in pts.iter().enumerate() {
+                let ph = match j {
+                    0 => "s",
+                    j if j + 1 == pts.len() => "f",
+                    _ => "t",
+                };
+                write!(
+                    self.out,
+                    ",\n{{\"ph\":\"{ph}\",\"name\":\"leaf\",\"cat\":\"flow\",\"id\":{},\
+                     \"pid\":{},\"tid\":{},\"ts\":{ts},\"bp\":\"e\"}}",
+                    id + 1,
+                    self.unit_pid[u as usize],
+                    u + 1
+                )?;
+            }
+        }
+        Ok(())
     }
 
     /// Flushes and returns the output (None when over the cap: it was not completed) and
@@ -206,7 +317,7 @@ impl<W: Write> PerfettoWriter<W> {
     }
 }
 
-impl<M, W: Write> Observer<M> for PerfettoWriter<W> {
+impl<M, W: Write> Observer<M> for PerfettoWriter<W, M> {
     fn interest(&self) -> Interest {
         Interest {
             ticks: true,
@@ -228,6 +339,7 @@ impl<M, W: Write> Observer<M> for PerfettoWriter<W> {
 
     #[inline]
     fn tick(&mut self, now: u64, unit: UnitId, outcome: Tick) {
+        self.flow_tick(unit, State::of(outcome));
         if let Some(run) = self.tracker.tick(now, unit, outcome) {
             let r = self.slice(run);
             self.note(r);
@@ -235,13 +347,15 @@ impl<M, W: Write> Observer<M> for PerfettoWriter<W> {
     }
 
     #[inline]
-    fn push(&mut self, now: u64, link: FifoId, _item: &M, words: u32) {
+    fn push(&mut self, now: u64, link: FifoId, item: &M, words: u32) {
+        self.flow_point(now, item);
         self.advance(now);
         self.links.push(link.index(), words);
     }
 
     #[inline]
-    fn pop(&mut self, now: u64, link: FifoId, _item: &M, words: u32) {
+    fn pop(&mut self, now: u64, link: FifoId, item: &M, words: u32) {
+        self.flow_point(now, item);
         self.advance(now);
         self.links.pop(link.index(), words);
     }
@@ -262,6 +376,9 @@ impl<M, W: Write> Observer<M> for PerfettoWriter<W> {
             if r.is_ok() {
                 r = self.slice(run);
             }
+        }
+        if r.is_ok() {
+            r = self.write_flows();
         }
         if r.is_ok() {
             r = self.out.write_all(b"\n]}\n");
