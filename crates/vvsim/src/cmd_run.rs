@@ -2,7 +2,7 @@
 //! configuration and the report.
 
 use crate::failure::check_bit_exact;
-use crate::io::{check_writable, guard_output, write_atomic, write_cost_map, write_heatmap};
+use crate::io::{check_writable, guard_output, write_atomic};
 use crate::load::{
     fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
 };
@@ -39,6 +39,11 @@ pub(crate) fn run(
         "config.ron",
         "report.json",
         "report.md",
+        "completion.png",
+        "utilization.svg",
+        "occupancy.svg",
+        "throughput.svg",
+        "report.html",
     ];
     // Every output path is checked before any model runs; a folder this run created is
     // removed again when a check fails.
@@ -73,11 +78,11 @@ pub(crate) fn run(
         },
     })?;
     sim.image.write_png(&out.join("image.png"))?;
-    write_cost_map(&out.join("cost.png"), &sim.cost, w, h)?;
+    crate::plots::write_cost(&out.join("cost.png"), &sim.cost, w, h)?;
     sim.fixed.write_png(&out.join("fixed.png"))?;
     sim.float.write_png(&out.join("float.png"))?;
     let (fa, fb) = (sim.float.to_rgb8(), sim.fixed.to_rgb8());
-    write_heatmap(&out.join("error.png"), &fa, &fb, w, h)?;
+    crate::plots::write_error(&out.join("error.png"), &fa, &fb, w, h)?;
     if let Some(t) = &sim.truth {
         t.write_png(&out.join("truth.png"))?;
     }
@@ -87,7 +92,12 @@ pub(crate) fn run(
         &out.join("report.json"),
         &serde_json::to_string_pretty(report)?,
     )?;
-    write_atomic(&out.join("report.md"), &markdown(report))?;
+    let md = markdown(report);
+    write_atomic(&out.join("report.md"), &md)?;
+    // The maps, plots and the page (once per run; docs/REPORTS.md).
+    let views = crate::trace_args::take_views();
+    crate::plots::write_run_plots(out, &report.cycle.units, views.as_ref(), w, h)?;
+    crate::html::write_report(out, &report.scene, &md, &sim.config_ron, sim.truth.is_some())?;
     let cycle_s = report.host.cycle_s;
     let c = &report.cycle;
     println!(

@@ -1,5 +1,5 @@
 //! Output files: the guard against overwriting an input, atomic writes, PNG reading and the
-//! heatmaps (error and cost maps).
+//! error heatmap of `vvsim compare` (the maps of `vvsim run`, with colour bars: `plots.rs`).
 
 use crate::{fail, Fail};
 use std::path::Path;
@@ -92,7 +92,7 @@ pub(crate) fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> 
 }
 
 /// Saves a PNG atomically; the temporary file does not outlive a failure.
-fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), Fail> {
+pub(crate) fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), Fail> {
     let tmp = vv_scene::frame::tmp_path(path);
     let done = img
         .save_with_format(&tmp, image::ImageFormat::Png)
@@ -104,18 +104,8 @@ fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), Fail> {
     })
 }
 
-/// Per-pixel cost (node visits at pixel level) as a heatmap, black → red → yellow → white at
-/// the frame's maximum.
-pub(crate) fn write_cost_map(path: &Path, cost: &[u32], w: u32, h: u32) -> Result<(), Fail> {
-    let max = cost.iter().copied().max().unwrap_or(0).max(1) as f64;
-    let rgb: Vec<u8> = cost.iter().flat_map(|&c| ramp(c as f64 / max)).collect();
-    let img = image::RgbImage::from_raw(w, h, rgb)
-        .ok_or_else(|| fail("cost map size mismatch".into()))?;
-    save_png(&img, path)
-}
-
 /// The colour ramp of heatmaps: t ∈ [0, 1] from black through red and yellow to white.
-fn ramp(t: f64) -> [u8; 3] {
+pub(crate) fn ramp(t: f64) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
     let r = |lo: f64| (((t - lo) * 3.0).clamp(0.0, 1.0) * 255.0).round() as u8;
     [r(0.0), r(1.0 / 3.0), r(2.0 / 3.0)]

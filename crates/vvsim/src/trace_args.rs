@@ -24,6 +24,12 @@ pub(crate) const DEFAULT_CAP_MB: u64 = 256;
 /// Cycles between two progress-bar updates.
 const PROGRESS_EVERY: u64 = 16_384;
 
+/// Default cycles between two samples of the links' occupancy (`occupancy.svg`).
+pub(crate) const DEFAULT_SAMPLE_EVERY: u64 = 1_000;
+
+/// One leaf in this many (by a hash of its pixel and depth) gets a Perfetto flow arrow.
+pub(crate) const FLOW_EVERY: u64 = 512;
+
 /// Views of the cycle model (`vvsim run`).
 #[derive(clap::Args, Clone, Debug, Default)]
 pub(crate) struct TraceArgs {
@@ -42,6 +48,10 @@ pub(crate) struct TraceArgs {
     /// Largest trace file written without --window, in MB.
     #[arg(long, value_name = "MB", default_value_t = DEFAULT_CAP_MB)]
     pub(crate) trace_cap_mb: u64,
+    /// Cycles between two samples of every link's occupancy, drawn in occupancy.svg.
+    #[arg(long, value_name = "CYCLES", default_value_t = DEFAULT_SAMPLE_EVERY,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) sample_every: u64,
     /// No progress bar (it is only shown when stderr is a terminal anyway).
     #[arg(long, short)]
     pub(crate) quiet: bool,
@@ -57,6 +67,41 @@ static ACTIVE: Mutex<Option<TraceArgs>> = Mutex::new(None);
 /// Sets the views of the next cycle-model run of this process.
 pub(crate) fn install(args: TraceArgs) {
     *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(args);
+}
+
+/// What the maps and plots of `vvsim run` need from the cycle model beyond its report
+/// (`plots.rs`), kept by the last [`run_cycle`] that had views installed.
+pub(crate) struct RunViews {
+    /// Per pixel, the cycle its final value was written (0: never), `CycleRun::completion`.
+    pub(crate) completion: Vec<u64>,
+    /// The engine's samples (every `sample_every` cycles).
+    pub(crate) samples: Vec<vv_sim::Sample>,
+    pub(crate) sample_every: u64,
+    /// Link names and capacities (words), in the samples' order.
+    pub(crate) links: Vec<(String, u32)>,
+    pub(crate) cycles: u64,
+}
+
+static VIEWS: Mutex<Option<RunViews>> = Mutex::new(None);
+
+/// The views of the last cycle-model run with views installed (taken).
+pub(crate) fn take_views() -> Option<RunViews> {
+    VIEWS.lock().unwrap_or_else(|e| e.into_inner()).take()
+}
+
+/// The flow key of an item: leaves by pixel, depth and kind.
+fn leaf_key(m: &Msg) -> Option<u64> {
+    match m {
+        Msg::Work(w) => Some(match w.leaf {
+            vv_pipeline::functional::Leaf::Segment { pixel, z2a, .. } => {
+                ((pixel as u64) << 33) | (z2a << 1)
+            }
+            vv_pipeline::functional::Leaf::Hit { pixel, z2, .. } => {
+                ((pixel as u64) << 33) | (z2 << 1) | 1
+            }
+        }),
+        _ => None,
+    }
 }
 
 /// Runs the cycle model with the installed views (none when nothing was installed: then it
@@ -89,7 +134,10 @@ pub(crate) fn run_cycle(
         None => None,
     };
     let mut perfetto = match &args.perfetto {
-        Some(p) => Some(PerfettoWriter::new(open(p)?, window, cap, clock, &title)),
+        Some(p) => Some(
+            PerfettoWriter::new(open(p)?, window, cap, clock, &title)
+                .with_flows(leaf_key, FLOW_EVERY),
+        ),
         None => None,
     };
     let mut progress = Progress::new(!args.quiet && std::io::stderr().is_terminal());
@@ -103,12 +151,12 @@ pub(crate) fn run_cycle(
     if let Some(p) = progress.as_mut() {
         observers.push(p);
     }
-    let run = vv_cycle::run_with(setup, &mut observers);
+    let run = vv_cycle::run_sampled(setup, &mut observers, Some(args.sample_every));
     drop(observers);
     if let Some(p) = progress {
         p.bar.finish_and_clear();
     }
-    let run = match run {
+    let mut run = match run {
         Ok(r) => r,
         Err(e) => {
             for p in args.vcd.iter().chain(&args.perfetto) {
@@ -117,6 +165,18 @@ pub(crate) fn run_cycle(
             return Err(sim_error(e));
         }
     };
+    *VIEWS.lock().unwrap_or_else(|e| e.into_inner()) = Some(RunViews {
+        completion: std::mem::take(&mut run.completion),
+        samples: std::mem::take(&mut run.samples),
+        sample_every: args.sample_every,
+        links: run
+            .stats
+            .fifos
+            .iter()
+            .map(|f| (f.name.clone(), f.capacity))
+            .collect(),
+        cycles: run.cycles,
+    });
     let mut result = Ok(());
     if let (Some(w), Some(p)) = (vcd, &args.vcd) {
         result = result.and(settle(p, "--vcd", w.finish(), args.trace_cap_mb));
