@@ -254,12 +254,17 @@ impl<M> Ctx<'_, M> {
         if !self.check(f, PortOp::Pop) {
             return None;
         }
+        // One test when no observer is attached; the observed path is out of line.
+        if self.obs.is_some() {
+            return self.pop_observed(f);
+        }
+        self.pop_plain(f)
+    }
+
+    #[inline(always)]
+    fn pop_plain(&mut self, f: FifoId) -> Option<M> {
         let now = self.now;
         let q = &mut self.fifos[f.index()];
-        let words = match self.obs {
-            Some(_) => q.q.front().map_or(0, |s| s.words),
-            None => 0,
-        };
         let item = q.pop(now)?;
         let writer = q.writer;
         *self.fifo_items -= 1;
@@ -267,8 +272,15 @@ impl<M> Ctx<'_, M> {
         if self.smart {
             self.sched.wake(now, writer, now + 1);
         }
+        Some(item)
+    }
+
+    #[inline(never)]
+    fn pop_observed(&mut self, f: FifoId) -> Option<M> {
+        let words = self.fifos[f.index()].q.front().map_or(0, |s| s.words);
+        let item = self.pop_plain(f)?;
         if let Some(o) = self.obs.as_deref_mut() {
-            o.pop(now, f, &item, words);
+            o.pop(self.now, f, &item, words);
         }
         Some(item)
     }
@@ -309,6 +321,15 @@ impl<M> Ctx<'_, M> {
                 reason: RefuseReason::NotWriter,
             });
         }
+        // One test when no observer is attached; the observed path is out of line.
+        if self.obs.is_some() {
+            return self.push_observed(f, item, words);
+        }
+        self.push_plain(f, item, words)
+    }
+
+    #[inline(always)]
+    fn push_plain(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
         let now = self.now;
         let q = &mut self.fifos[f.index()];
         let ready = q.push(now, item, words)?;
@@ -318,9 +339,15 @@ impl<M> Ctx<'_, M> {
         if self.smart {
             self.sched.wake(now, reader, ready);
         }
+        Ok(())
+    }
+
+    #[inline(never)]
+    fn push_observed(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
+        self.push_plain(f, item, words)?;
         if let Some(o) = self.obs.as_deref_mut() {
-            if let Some(s) = q.q.back() {
-                o.push(now, f, &s.item, s.words);
+            if let Some(s) = self.fifos[f.index()].q.back() {
+                o.push(self.now, f, &s.item, s.words);
             }
         }
         Ok(())
@@ -668,7 +695,12 @@ impl<M, U: Unit<M>> Engine<M, U> {
 
     fn run_inner(&mut self, limit: u64, mut hooks: Hooks<'_, M>) -> Result<RunStatus, SimError> {
         let ended_before = self.end.is_some();
-        let r = self.run_loop(limit, &mut hooks);
+        // Monomorphised twice: without an observer no hook is even tested per tick.
+        let r = if hooks.obs.is_some() {
+            self.run_loop::<true>(limit, &mut hooks)
+        } else {
+            self.run_loop::<false>(limit, &mut hooks)
+        };
         if let (Some(o), Some(end)) = (hooks.obs, self.end) {
             if !ended_before {
                 o.end(end);
@@ -677,7 +709,11 @@ impl<M, U: Unit<M>> Engine<M, U> {
         r
     }
 
-    fn run_loop(&mut self, limit: u64, hooks: &mut Hooks<'_, M>) -> Result<RunStatus, SimError> {
+    fn run_loop<const OBSERVED: bool>(
+        &mut self,
+        limit: u64,
+        hooks: &mut Hooks<'_, M>,
+    ) -> Result<RunStatus, SimError> {
         if let Some(r) = &self.deadlock {
             return Err(SimError::Deadlock(r.clone()));
         }
@@ -698,15 +734,15 @@ impl<M, U: Unit<M>> Engine<M, U> {
             if now >= limit {
                 return Ok(RunStatus::Paused { cycle: now });
             }
-            if hooks.interest.cycles {
+            if OBSERVED && hooks.interest.cycles {
                 if let Some(o) = hooks.obs.as_deref_mut() {
                     o.cycle(now);
                 }
             }
             let ticked = if smart {
-                self.tick_smart(now, hooks)
+                self.tick_smart::<OBSERVED>(now, hooks)
             } else {
-                self.tick_naive(now, hooks)
+                self.tick_naive::<OBSERVED>(now, hooks)
             };
             let progress = match ticked {
                 Ok(p) => p,
@@ -804,15 +840,23 @@ impl<M, U: Unit<M>> Engine<M, U> {
         SimError::Deadlock(r)
     }
 
-    fn tick_naive(&mut self, now: u64, hooks: &mut Hooks<'_, M>) -> Result<bool, SimError> {
+    fn tick_naive<const OBSERVED: bool>(
+        &mut self,
+        now: u64,
+        hooks: &mut Hooks<'_, M>,
+    ) -> Result<bool, SimError> {
         let mut progress = false;
         for u in 0..self.units.len() as u32 {
-            progress |= self.tick_unit(u, now, false, hooks)?;
+            progress |= self.tick_unit::<OBSERVED>(u, now, false, hooks)?;
         }
         Ok(progress)
     }
 
-    fn tick_smart(&mut self, now: u64, hooks: &mut Hooks<'_, M>) -> Result<bool, SimError> {
+    fn tick_smart<const OBSERVED: bool>(
+        &mut self,
+        now: u64,
+        hooks: &mut Hooks<'_, M>,
+    ) -> Result<bool, SimError> {
         let mut current = std::mem::take(&mut self.current);
         current.clear();
         std::mem::swap(&mut current, &mut self.sched.next);
@@ -836,7 +880,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 continue;
             }
             s.listed = now;
-            match self.tick_unit(u, now, true, hooks) {
+            match self.tick_unit::<OBSERVED>(u, now, true, hooks) {
                 Ok(p) => progress |= p,
                 Err(e) => {
                     result = Err(e);
@@ -849,7 +893,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
     }
 
     #[inline]
-    fn tick_unit(
+    fn tick_unit<const OBSERVED: bool>(
         &mut self,
         u: u32,
         now: u64,
@@ -881,7 +925,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
             pops: 0,
             pushes: 0,
             misuse: None,
-            obs: if hooks.interest.links {
+            obs: if OBSERVED && hooks.interest.links {
                 hooks.obs.as_deref_mut().map(|o| o as &mut dyn Observer<M>)
             } else {
                 None
@@ -889,7 +933,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
         };
         let outcome = self.units[i].tick(&mut ctx);
         let (pops, pushes, wake, misuse) = (ctx.pops, ctx.pushes, ctx.wake, ctx.misuse);
-        if hooks.interest.ticks {
+        if OBSERVED && hooks.interest.ticks {
             if let Some(o) = hooks.obs.as_deref_mut() {
                 o.tick(now, UnitId(u), outcome);
             }
