@@ -20,8 +20,8 @@ struct Element {
 }
 
 const VOID: [&str; 14] = [
-    "area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source",
-    "track", "wbr", "param",
+    "area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "track",
+    "wbr", "param",
 ];
 
 /// A strict checker of the HTML this project writes: every element closed in order (void
@@ -66,7 +66,10 @@ fn parse_html(s: &str) -> Result<Vec<Element>, String> {
             i += s[i..].find("-->").ok_or("unclosed comment")? + 3;
             continue;
         }
-        let close = s[i..].find('>').ok_or(format!("unclosed tag at {}", at(i)))? + i;
+        let close = s[i..]
+            .find('>')
+            .ok_or(format!("unclosed tag at {}", at(i)))?
+            + i;
         let inner = &s[i + 1..close];
         if inner.contains('<') {
             return Err(format!("< inside a tag at {}", at(i)));
@@ -89,13 +92,17 @@ fn parse_html(s: &str) -> Result<Vec<Element>, String> {
         let mut attrs = BTreeMap::new();
         let mut rest = inner[name_end..].trim_start();
         while !rest.is_empty() {
-            let eq = rest.find("=\"").ok_or(format!("unquoted attribute at {}", at(i)))?;
+            let eq = rest
+                .find("=\"")
+                .ok_or(format!("unquoted attribute at {}", at(i)))?;
             let key = rest[..eq].to_string();
             if !key.chars().all(|c| c.is_ascii_alphanumeric() || c == '-') {
                 return Err(format!("bad attribute `{key}` at {}", at(i)));
             }
             let v = &rest[eq + 2..];
-            let end = v.find('"').ok_or(format!("unclosed attribute at {}", at(i)))?;
+            let end = v
+                .find('"')
+                .ok_or(format!("unclosed attribute at {}", at(i)))?;
             check_text(&v[..end], i)?;
             if attrs.insert(key.clone(), v[..end].to_string()).is_some() {
                 return Err(format!("attribute {key} twice at {}", at(i)));
@@ -304,12 +311,21 @@ fn run_writes_the_maps_plots_and_a_well_formed_self_contained_page() {
     }
     // Plots name what they show; every unit has its bar, every link its line.
     let util = std::fs::read_to_string(out.join("utilization.svg")).unwrap();
-    for u in ["setup", "p0.subdivision", "p0.accumulator", "memory", "stalled"] {
+    for u in [
+        "setup",
+        "p0.subdivision",
+        "p0.accumulator",
+        "memory",
+        "stalled",
+    ] {
         assert!(util.contains(u), "utilization.svg lacks {u}");
     }
     let occ = std::fs::read_to_string(out.join("occupancy.svg")).unwrap();
     assert!(occ.contains("p0.subdivision-&gt;texture") || occ.contains("p0.subdivision->texture"));
-    assert!(occ.contains("sampled every 100 cycles"), "the interval is stated");
+    assert!(
+        occ.contains("sampled every 100 cycles"),
+        "the interval is stated"
+    );
     assert!(std::fs::read_to_string(out.join("throughput.svg"))
         .unwrap()
         .contains("Pixels finished per"));
@@ -365,9 +381,9 @@ fn run_writes_the_maps_plots_and_a_well_formed_self_contained_page() {
     let n = cycles["cycles"].as_u64().unwrap().to_string();
     assert!(html.contains(&format!("<td>{n}</td>")), "cycle count table");
     let last = elements.iter().rposition(|e| e.name == "details").unwrap();
-    assert!(elements[last + 1..].iter().all(|e| e.name == "summary"
-        || e.name == "a"
-        || e.name == "pre"));
+    assert!(elements[last + 1..]
+        .iter()
+        .all(|e| e.name == "summary" || e.name == "a" || e.name == "pre"));
     let cfg = std::fs::read_to_string(out.join("config.ron")).unwrap();
     let first_line = cfg.lines().nth(1).unwrap().trim();
     assert!(html.contains(&first_line.replace('"', "&quot;")));
@@ -411,7 +427,11 @@ fn headless_render(page: &Path, tmp: &Path) {
         ])
         .output()
         .unwrap();
-    assert!(shot.is_file(), "{b}: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        shot.is_file(),
+        "{b}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let img = image::open(&shot).unwrap().to_rgb8();
     let first = img.get_pixel(0, 0).0;
     let differing = img.pixels().filter(|p| p.0 != first).count();
@@ -433,13 +453,21 @@ fn flows_connect_existing_slices_and_the_completion_map_matches_the_image() {
             vv_cycle::msg::Msg::Work(w) => Some(w.leaf.pixel() as u64 * 1_000_003 + 7),
             _ => None,
         };
-        let mut perf =
-            vv_trace::perfetto::PerfettoWriter::new(Vec::new(), vv_trace::Window::ALL, u64::MAX, 500.0, "t")
-                .with_flows(key, 3);
+        let mut perf = vv_trace::perfetto::PerfettoWriter::new(
+            Vec::new(),
+            vv_trace::Window::ALL,
+            u64::MAX,
+            500.0,
+            "t",
+        )
+        .with_flows(key, 3);
         let run = vv_cycle::run_with(&setup, &mut [&mut perf]).unwrap();
         let plain = vv_cycle::run(&setup).unwrap();
         assert_eq!((plain.cycles, &plain.image), (run.cycles, &run.image));
-        assert_eq!(plain.completion, run.completion, "the flows changed nothing");
+        assert_eq!(
+            plain.completion, run.completion,
+            "the flows changed nothing"
+        );
         let json: serde_json::Value =
             serde_json::from_slice(&perf.finish().unwrap().0.unwrap()).unwrap();
         let n = check_flows(&json);

@@ -97,7 +97,13 @@ pub(crate) fn run(
     // The maps, plots and the page (once per run; docs/REPORTS.md).
     let views = crate::trace_args::take_views();
     crate::plots::write_run_plots(out, &report.cycle.units, views.as_ref(), w, h)?;
-    crate::html::write_report(out, &report.scene, &md, &sim.config_ron, sim.truth.is_some())?;
+    crate::html::write_report(
+        out,
+        &report.scene,
+        &md,
+        &sim.config_ron,
+        sim.truth.is_some(),
+    )?;
     let cycle_s = report.host.cycle_s;
     let c = &report.cycle;
     println!(

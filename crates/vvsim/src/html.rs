@@ -236,7 +236,10 @@ pub(crate) fn write_report(
         title: &title,
         images: &images,
         plots: &[
-            pic("completion.png", "completion map: cycle of each pixel's last write"),
+            pic(
+                "completion.png",
+                "completion map: cycle of each pixel's last write",
+            ),
             pic("cost.png", "cost map: node visits per pixel"),
             pic("utilization.svg", "unit occupancy"),
             pic("occupancy.svg", "link occupancy over the frame"),
@@ -274,8 +277,14 @@ mod tests {
             "# Top\n\nScene `a<b`, **x**.\n\n| k | v |\n|---|---|\n| a | 1 |\n| b & c | 2 |\n\n## Sub\n",
         );
         assert!(h.contains("<h2>Top</h2>"), "{h}");
-        assert!(h.contains("<p>Scene <code>a&lt;b</code>, <strong>x</strong>.</p>"), "{h}");
-        assert!(h.contains("<thead><tr><th>k</th><th>v</th></tr></thead>"), "{h}");
+        assert!(
+            h.contains("<p>Scene <code>a&lt;b</code>, <strong>x</strong>.</p>"),
+            "{h}"
+        );
+        assert!(
+            h.contains("<thead><tr><th>k</th><th>v</th></tr></thead>"),
+            "{h}"
+        );
         assert!(h.contains("<tr><td>b &amp; c</td><td>2</td></tr>"), "{h}");
         assert_eq!(h.matches("<tr>").count(), 3, "{h}");
         assert!(h.contains("<h3>Sub</h3>"), "{h}");

@@ -173,10 +173,7 @@ fn map_text<DB: DrawingBackend>(
     ))?;
     let bar_h = l.map.1.max(180);
     root.draw(&Rectangle::new(
-        [
-            at(l.bar_x - 1, TOP - 1),
-            at(l.bar_x + BAR_W, TOP + bar_h),
-        ],
+        [at(l.bar_x - 1, TOP - 1), at(l.bar_x + BAR_W, TOP + bar_h)],
         BLACK.stroke_width(1),
     ))?;
     let ticks = 5;
@@ -351,10 +348,7 @@ pub(crate) fn write_utilization(path: &Path, units: &[UnitCycles]) -> Result<(),
     let size = (820, 110 + 24 * n);
     write_svg(path, size, |root| {
         let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Unit occupancy: share of the frame's cycles",
-                (FONT, 17),
-            )
+            .caption("Unit occupancy: share of the frame's cycles", (FONT, 17))
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(170)
@@ -392,7 +386,9 @@ pub(crate) fn write_utilization(path: &Path, units: &[UnitCycles]) -> Result<(),
             chart
                 .draw_series(bars)?
                 .label(*label)
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled())
+                });
         }
         chart
             .configure_series_labels()
@@ -425,7 +421,10 @@ pub(crate) fn write_occupancy(
         let (plot, legend) = root.split_vertically(420);
         let mut chart = ChartBuilder::on(&plot)
             .caption(
-                format!("Link occupancy over the frame (sampled every {} cycles)", num(every as f64)),
+                format!(
+                    "Link occupancy over the frame (sampled every {} cycles)",
+                    num(every as f64)
+                ),
                 (FONT, 17),
             )
             .margin(12)
@@ -473,7 +472,10 @@ pub(crate) fn write_throughput(
             .y_label_area_size(64)
             .build_cartesian_2d(0f64..end, 0f64..max * 1.05)?;
         let note = if never > 0 {
-            format!("cycle (final value written; {} pixel(s) no item reached are left out)", num(never as f64))
+            format!(
+                "cycle (final value written; {} pixel(s) no item reached are left out)",
+                num(never as f64)
+            )
         } else {
             "cycle (final value written)".to_string()
         };
@@ -527,7 +529,13 @@ fn split_pipeline(name: &str) -> (Option<u32>, &str) {
 /// Where a unit sits in the pipeline (the order of the utilization bars): setup, then each
 /// pipeline's units in flow order, then memory.
 fn unit_rank(name: &str) -> (u32, u32, String) {
-    const ORDER: [&str; 5] = ["subdivision", "evaluator", "texture", "shader", "accumulator"];
+    const ORDER: [&str; 5] = [
+        "subdivision",
+        "evaluator",
+        "texture",
+        "shader",
+        "accumulator",
+    ];
     match split_pipeline(name) {
         (Some(p), leaf) => (
             1 + p,
