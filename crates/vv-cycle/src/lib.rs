@@ -15,10 +15,13 @@
 //! every unit the same way.
 
 pub mod cache;
+pub mod capture;
 pub mod msg;
+pub mod replay;
 pub mod report;
 pub mod share;
 pub mod units;
+pub mod vvt;
 
 use msg::Msg;
 use serde::Serialize;
@@ -102,6 +105,8 @@ pub enum Hw<'s, 'a> {
     Shader(Shader<'s, 'a>),
     Accumulator(Box<Accumulator<'s, 'a>>),
     Memory(Memory),
+    /// Trace-driven replay's stand-in for the captured link's writer (`replay.rs`).
+    Replay(Box<replay::TraceSource>),
 }
 
 /// Calls `$f` on the unit inside whatever variant `$hw` is.
@@ -115,6 +120,7 @@ macro_rules! each {
             Hw::Shader($u) => $f,
             Hw::Accumulator($u) => $f,
             Hw::Memory($u) => $f,
+            Hw::Replay($u) => $f,
         }
     };
 }
@@ -157,7 +163,7 @@ impl Hw<'_, '_> {
 }
 
 /// Every unit type's declared statistics, by unit kind (for docs/REPORTS.md).
-pub const DECLARED_STATS: [(&str, &[StatDesc]); 7] = [
+pub const DECLARED_STATS: [(&str, &[StatDesc]); 8] = [
     ("setup", SetupUnit::STATS),
     ("subdivision", Subdivision::STATS),
     ("evaluator", Evaluator::STATS),
@@ -165,6 +171,7 @@ pub const DECLARED_STATS: [(&str, &[StatDesc]); 7] = [
     ("shader", Shader::STATS),
     ("accumulator", Accumulator::STATS),
     ("memory", Memory::STATS),
+    ("replay", replay::TraceSource::STATS),
 ];
 
 fn link(e: &mut Engine<Msg, Hw<'_, '_>>, name: String, l: LinkConfig) -> Result<FifoId, SimError> {
@@ -430,7 +437,7 @@ fn collect(setup: &Setup<'_>, e: Engine<Msg, Hw<'_, '_>>, cycles: u64) -> CycleR
                 work.dropped_in_flight += a.dropped_in_flight;
                 work.order_violations += a.order_violations;
             }
-            Hw::Evaluator(_) => {}
+            Hw::Evaluator(_) | Hw::Replay(_) => {}
         }
     }
     // Each pipeline's accumulator resolves its own pixels.
