@@ -8,10 +8,10 @@ use vv_ref::GoldenConfig;
 use vv_scene::Scene;
 
 /// The built-in default scene (the paper's Figure 4), so `vvsim run` needs no file.
-const DEFAULT_SCENE: &str = include_str!("../../../configs/scenes/figure4.ron");
+pub(crate) const DEFAULT_SCENE: &str = include_str!("../../../configs/scenes/figure4.ron");
 pub(crate) const DEFAULT_SCENE_NAME: &str = "<built-in figure4.ron>";
 /// The built-in default architecture.
-const DEFAULT_ARCH_NAME: &str = "<built-in baseline.ron>";
+pub(crate) const DEFAULT_ARCH_NAME: &str = "<built-in baseline.ron>";
 
 /// The scene: the file given, or the built-in one, at the size the flags say.
 pub(crate) fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {

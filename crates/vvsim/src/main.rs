@@ -7,6 +7,7 @@ mod cmd_check;
 mod cmd_compare;
 mod cmd_merge;
 mod cmd_render;
+mod cmd_replay;
 mod cmd_run;
 mod cmd_sweep;
 mod failure;
@@ -156,6 +157,23 @@ enum Cmd {
         #[command(flatten)]
         trace: trace_args::TraceArgs,
     },
+    /// Replay a captured trace (`vvsim run --capture LINK --trace-out FILE`): the units
+    /// downstream of its link, driven by the recorded items alone, into OUT/image.png and
+    /// OUT/report.json. --arch and --set change only those units, their links and the clock;
+    /// the rest is the trace's (docs/TRACES.md).
+    Replay {
+        /// The trace file (`.vvt`).
+        trace: PathBuf,
+        #[command(flatten)]
+        arch: ArchArgs,
+        /// Output folder.
+        #[arg(long, default_value = "out/replay")]
+        out: PathBuf,
+        /// When recorded items are pushed: at their recorded cycle, pushed back by
+        /// back-pressure (gaps kept), or as fast as the link accepts them.
+        #[arg(long, value_enum, default_value_t = cmd_replay::InjectArg::Recorded)]
+        inject: cmd_replay::InjectArg,
+    },
     /// Run every point of a sweep file (configs/sweeps/*.ron) into DIR/points/ID/, then
     /// write results.csv, results.json, pareto.csv, plots and report.md (docs/EXPLORATION.md).
     /// Resumes a folder made by the same sweep file; exit code 5 when some points failed.
@@ -236,11 +254,22 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             no_truth,
             arch,
             golden,
-            trace,
+            mut trace,
         } => {
+            trace.inputs = trace_args::RunInputs {
+                scene: scene.scene.clone(),
+                arch: arch.arch.clone(),
+                overrides: arch.set.clone(),
+            };
             trace_args::install(trace);
             cmd_run::run(&scene, &out, no_truth, &arch, &golden)
         }
+        Cmd::Replay {
+            trace,
+            arch,
+            out,
+            inject,
+        } => cmd_replay::replay(&trace, &arch, &out, inject),
         Cmd::Sweep {
             file,
             out,

@@ -1,7 +1,8 @@
 //! The views of a cycle-model run: `--vcd FILE` (waveforms), `--perfetto FILE` (timeline),
-//! `--window START..END`, the size cap, and the progress bar (`--quiet`). All of them are
-//! engine observers (`vv_sim::observe`), attached by [`run_cycle`]; none changes a cycle or
-//! a pixel. Formats: `docs/TRACES.md`.
+//! `--window START..END`, the size cap, the progress bar (`--quiet`) and the captured trace
+//! (`--capture LINK --trace-out FILE`, replayed by `vvsim replay`). All of them are engine
+//! observers (`vv_sim::observe`), attached by [`run_cycle`]; none changes a cycle or a pixel.
+//! Formats: `docs/TRACES.md`.
 
 use crate::{fail, Fail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -45,6 +46,32 @@ pub(crate) struct TraceArgs {
     /// No progress bar (it is only shown when stderr is a terminal anyway).
     #[arg(long, short)]
     pub(crate) quiet: bool,
+    /// Record every item that crosses LINK (named by its two units, without the pipeline
+    /// prefix: `subdivision->texture`, `texture->shader` or `shader->accumulator`; every
+    /// pipeline's) into --trace-out, for `vvsim replay` (docs/TRACES.md).
+    #[arg(long, value_name = "LINK", requires = "trace_out", value_parser = parse_capture)]
+    pub(crate) capture: Option<String>,
+    /// The captured trace file (`.vvt`) of --capture.
+    #[arg(long, value_name = "FILE", requires = "capture")]
+    pub(crate) trace_out: Option<PathBuf>,
+    /// What the run reads, for the trace's header (set by the command, not a flag).
+    #[arg(skip)]
+    pub(crate) inputs: RunInputs,
+}
+
+/// The files and overrides of the run being traced (the header of a captured trace).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RunInputs {
+    /// The scene file (None: the built-in scene).
+    pub(crate) scene: Option<PathBuf>,
+    /// The architecture file (None: the built-in baseline).
+    pub(crate) arch: Option<PathBuf>,
+    /// The `--set` options, as given.
+    pub(crate) overrides: Vec<String>,
+}
+
+fn parse_capture(s: &str) -> Result<String, String> {
+    vv_cycle::capture::Capture::new(s).map(|_| s.to_string())
 }
 
 fn parse_window(s: &str) -> Result<Window, String> {
@@ -92,8 +119,26 @@ pub(crate) fn run_cycle(
         Some(p) => Some(PerfettoWriter::new(open(p)?, window, cap, clock, &title)),
         None => None,
     };
+    let mut capture = match (&args.capture, &args.trace_out) {
+        (Some(link), Some(p)) => {
+            let inputs: Vec<&Path> = args
+                .inputs
+                .scene
+                .iter()
+                .chain(&args.inputs.arch)
+                .map(PathBuf::as_path)
+                .collect();
+            crate::io::guard_output(p, &inputs)?;
+            crate::io::check_writable(p)?;
+            Some(vv_cycle::capture::Capture::new(link).map_err(fail)?)
+        }
+        _ => None,
+    };
     let mut progress = Progress::new(!args.quiet && std::io::stderr().is_terminal());
     let mut observers: Vec<&mut dyn Observer<Msg>> = Vec::new();
+    if let Some(c) = capture.as_mut() {
+        observers.push(c);
+    }
     if let Some(v) = vcd.as_mut() {
         observers.push(v);
     }
@@ -124,7 +169,86 @@ pub(crate) fn run_cycle(
     if let (Some(w), Some(p)) = (perfetto, &args.perfetto) {
         result = result.and(settle(p, "--perfetto", w.finish(), args.trace_cap_mb));
     }
+    if let (Some(c), Some(p)) = (capture, &args.trace_out) {
+        result = result.and(write_capture(setup, &args.inputs, &c, p));
+    }
     result.map(|()| run)
+}
+
+/// Writes a finished capture with its header, atomically.
+fn write_capture(
+    setup: &Setup<'_>,
+    inputs: &RunInputs,
+    c: &vv_cycle::capture::Capture,
+    path: &Path,
+) -> Result<(), Fail> {
+    if let Some(item) = &c.unencodable {
+        return Err(crate::failure::Fail {
+            msg: format!("model bug: --capture met an item the trace format cannot hold: {item}"),
+            code: crate::failure::EXIT_MODEL_BUG,
+        });
+    }
+    let (scene_name, scene_base, scene_src) = match &inputs.scene {
+        Some(p) => (
+            p.display().to_string(),
+            p.parent()
+                .map_or(String::new(), |b| b.display().to_string()),
+            std::fs::read_to_string(p).map_err(|e| fail(format!("{}: {e}", p.display())))?,
+        ),
+        None => (
+            crate::load::DEFAULT_SCENE_NAME.to_string(),
+            String::new(),
+            crate::load::DEFAULT_SCENE.to_string(),
+        ),
+    };
+    let arch_ron = ron::ser::to_string_pretty(&setup.arch, ron::ser::PrettyConfig::default())?;
+    // The trace must give replay exactly this architecture back.
+    if vv_pipeline::ArchConfig::parse(&arch_ron, "<trace>")
+        .ok()
+        .as_ref()
+        != Some(&setup.arch)
+    {
+        return Err(crate::failure::Fail {
+            msg: "model bug: the architecture does not survive its RON round trip".into(),
+            code: crate::failure::EXIT_MODEL_BUG,
+        });
+    }
+    let header = vv_cycle::vvt::Header {
+        scene_name,
+        scene_base,
+        scene_src,
+        width: setup.width,
+        height: setup.height,
+        arch_name: inputs
+            .arch
+            .as_ref()
+            .map_or(crate::load::DEFAULT_ARCH_NAME.to_string(), |p| {
+                p.display().to_string()
+            }),
+        arch_ron,
+        overrides: inputs.overrides.clone(),
+        link: String::new(),
+        streams: 0,
+        captured_cycles: 0,
+        items: 0,
+        body_bytes: 0,
+    };
+    let bytes = c.file(header);
+    let tmp = vv_scene::frame::tmp_path(path);
+    std::fs::write(&tmp, &bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            fail(format!("--trace-out {}: {e}", path.display()))
+        })?;
+    println!(
+        "capture      {} items on {} pipeline(s) into {} ({:.1} kB)",
+        c.items(),
+        c.streams(),
+        path.display(),
+        bytes.len() as f64 / 1e3
+    );
+    Ok(())
 }
 
 /// Renames a finished trace into place, or removes it and says why not.
