@@ -22,9 +22,8 @@ pub struct Capture {
     /// Per engine link: its stream number if it is captured.
     stream_of: Vec<Option<u32>>,
     streams: u32,
-    body: Vec<u8>,
-    items: u64,
-    last: u64,
+    enc: vvt::Encoder,
+    pixels: usize,
     /// The first item that could not be encoded (a bug: the leaf links carry only
     /// encodable messages).
     pub unencodable: Option<String>,
@@ -35,7 +34,8 @@ pub struct Capture {
 impl Capture {
     /// A capture of `link` (`subdivision->texture`, without the `pN.` prefix); an error names
     /// the links that can be captured.
-    pub fn new(link: &str) -> Result<Capture, String> {
+    /// A capture of `link` for a frame of `pixels` pixels.
+    pub fn new(link: &str, pixels: usize) -> Result<Capture, String> {
         if !LINKS.contains(&link) {
             return Err(format!(
                 "--capture `{link}`: traces can be captured on {} (the leaf links, named by \
@@ -47,9 +47,8 @@ impl Capture {
             link: link.to_string(),
             stream_of: Vec::new(),
             streams: 0,
-            body: Vec::new(),
-            items: 0,
-            last: 0,
+            enc: vvt::Encoder::new(1, pixels),
+            pixels,
             unencodable: None,
             cycles: None,
         })
@@ -57,7 +56,7 @@ impl Capture {
 
     /// Items recorded so far.
     pub fn items(&self) -> u64 {
-        self.items
+        self.enc.items
     }
 
     /// Links captured (one per pipeline).
@@ -70,11 +69,11 @@ impl Capture {
         let h = vvt::Header {
             link: self.link.clone(),
             streams: self.streams,
-            items: self.items,
+            items: self.enc.items,
             captured_cycles: self.cycles.unwrap_or(0),
             ..header
         };
-        vvt::write(&h, &self.body)
+        vvt::write(&h, &self.enc.body)
     }
 }
 
@@ -111,6 +110,7 @@ impl Observer<Msg> for Capture {
                 })
             })
             .collect();
+        self.enc = vvt::Encoder::new(self.streams, self.pixels);
     }
 
     #[inline]
@@ -118,10 +118,7 @@ impl Observer<Msg> for Capture {
         let Some(&Some(stream)) = self.stream_of.get(link.index()) else {
             return;
         };
-        if vvt::put_item(&mut self.body, self.last, now, stream, item) {
-            self.last = now;
-            self.items += 1;
-        } else if self.unencodable.is_none() {
+        if !self.enc.item(now, stream, item) && self.unencodable.is_none() {
             self.unencodable = Some(format!("{item:?}"));
         }
     }
@@ -148,8 +145,8 @@ mod tests {
 
     #[test]
     fn only_leaf_links_can_be_captured() {
-        assert!(Capture::new("subdivision->texture").is_ok());
-        let e = Capture::new("subdivision->evaluator").err().unwrap();
+        assert!(Capture::new("subdivision->texture", 4).is_ok());
+        let e = Capture::new("subdivision->evaluator", 4).err().unwrap();
         assert!(e.contains("`texture->shader`"), "{e}");
     }
 }

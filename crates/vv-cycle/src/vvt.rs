@@ -17,7 +17,7 @@
 //! | 4 | header length H (bytes of the header fields below) |
 //! | H | header fields ([`Header`]): strings are u32 length + UTF-8 |
 //! | 8 | checksum: FNV-1a 64 of every byte before it and of the body |
-//! | … | body: `items` items ([`put_item`]) |
+//! | … | body: `items` items ([`Encoder::item`]) |
 
 use crate::msg::{Msg, Work};
 use glam::DVec3;
@@ -256,106 +256,181 @@ pub fn get_colour(r: &mut Reader<'_>) -> Result<[i128; 3], TraceError> {
     Ok([r.signed()?, r.signed()?, r.signed()?])
 }
 
-/// A leaf, without its kind (that is in the work item's flags): a segment is x, y, z2a,
-/// z2b − z2a (signed), the number of media and their object ids; a hit is x, y, object, z2.
-pub fn put_leaf(out: &mut Vec<u8>, l: &Leaf) {
-    match l {
-        Leaf::Segment {
-            x,
-            y,
-            z2a,
-            z2b,
-            media,
-            ..
-        } => {
-            put_varint(out, u128::from(*x));
-            put_varint(out, u128::from(*y));
-            put_varint(out, u128::from(*z2a));
-            put_signed(out, i128::from(*z2b) - i128::from(*z2a));
+/// What earlier leaves of a stream left behind: the previous leaf's pixel and media, and
+/// per pixel where its last leaf ended. Leaves of one pixel arrive front to back, each
+/// usually starting where the pixel's previous one ended, the next pixel is usually a
+/// neighbour, and the media rarely change: the encoding leaves out what it can predict.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Prev {
+    xy: (u32, u32),
+    media: Vec<usize>,
+    /// Per pixel (row-major), the depth (half steps) its last leaf ended at.
+    end: Vec<u64>,
+}
+
+impl Prev {
+    /// The context of a stream of an image of `pixels` pixels.
+    pub fn new(pixels: usize) -> Self {
+        Prev {
+            xy: (0, 0),
+            media: Vec::new(),
+            end: vec![0; pixels],
+        }
+    }
+
+    fn end_of(&mut self, pixel: usize) -> &mut u64 {
+        if pixel >= self.end.len() {
+            self.end.resize(pixel + 1, 0);
+        }
+        &mut self.end[pixel]
+    }
+}
+
+/// Work flags (in the item's tag byte, above the kind).
+const F_MEDIUM: u8 = 1 << 2;
+const F_SHADED: u8 = 1 << 3;
+/// Same pixel as the previous leaf of the stream (no x, y).
+const F_SAME_PIXEL: u8 = 1 << 4;
+/// Starts where the pixel's previous leaf ended (no z2a, or no z2 for a hit).
+const F_CONTINUES: u8 = 1 << 5;
+/// A segment with the previous segment's media (no list).
+const F_SAME_MEDIA: u8 = 1 << 6;
+const F_ALL: u8 = 0b0111_1100;
+
+/// A leaf: its flags (returned, for the tag byte) and its fields after `prev`: x − x' and
+/// y − y' (signed, from the previous leaf) unless the pixel repeats; a segment's z2a unless
+/// it continues its pixel, z2b − z2a (signed), its media (count and object ids) unless they
+/// repeat; a hit's object and its z2 unless it continues its pixel.
+pub fn put_leaf(out: &mut Vec<u8>, prev: &mut Prev, l: &Leaf) -> u8 {
+    let (x, y) = l.xy();
+    let pixel = l.pixel();
+    let mut flags = 0;
+    if prev.xy == (x, y) {
+        flags |= F_SAME_PIXEL;
+    } else {
+        put_signed(out, i128::from(x) - i128::from(prev.xy.0));
+        put_signed(out, i128::from(y) - i128::from(prev.xy.1));
+        prev.xy = (x, y);
+    }
+    let (start, end) = match l {
+        Leaf::Segment { z2a, z2b, .. } => (*z2a, *z2b),
+        Leaf::Hit { z2, .. } => (*z2, *z2),
+    };
+    if let Leaf::Hit { id, .. } = l {
+        put_varint(out, *id as u128);
+    }
+    let e = prev.end_of(pixel);
+    if start == *e {
+        flags |= F_CONTINUES;
+    } else {
+        put_varint(out, u128::from(start));
+    }
+    *e = end;
+    if let Leaf::Segment { media, .. } = l {
+        put_signed(out, i128::from(end) - i128::from(start));
+        if *media == prev.media {
+            flags |= F_SAME_MEDIA;
+        } else {
             put_varint(out, media.len() as u128);
             for &m in media {
                 put_varint(out, m as u128);
             }
-        }
-        Leaf::Hit { x, y, id, z2, .. } => {
-            put_varint(out, u128::from(*x));
-            put_varint(out, u128::from(*y));
-            put_varint(out, *id as u128);
-            put_varint(out, u128::from(*z2));
+            prev.media.clone_from(media);
         }
     }
+    flags
 }
 
-/// Decodes a leaf of image width `width` (the pixel index is y·width + x).
-pub fn get_leaf(r: &mut Reader<'_>, hit: bool, width: u32) -> Result<Leaf, TraceError> {
-    let x: u32 = r.small("x")?;
-    let y: u32 = r.small("y")?;
+/// Decodes a leaf with tag `flags` after `prev`, for an image `width` pixels wide (the
+/// pixel index is y·width + x).
+pub fn get_leaf(
+    r: &mut Reader<'_>,
+    prev: &mut Prev,
+    flags: u8,
+    hit: bool,
+    width: u32,
+) -> Result<Leaf, TraceError> {
+    if flags & F_SAME_PIXEL == 0 {
+        let (dx, dy) = (r.signed()?, r.signed()?);
+        let x = u32::try_from(i128::from(prev.xy.0) + dx).map_err(|_| r.bad("x off the image"))?;
+        let y = u32::try_from(i128::from(prev.xy.1) + dy).map_err(|_| r.bad("y off the image"))?;
+        prev.xy = (x, y);
+    }
+    let (x, y) = prev.xy;
     let pixel = y as usize * width as usize + x as usize;
+    if x >= width || pixel >= prev.end.len() {
+        return Err(r.bad(format!("pixel ({x}, {y}) off the image")));
+    }
+    let id = if hit { r.small("object")? } else { 0 };
+    let start: u64 = if flags & F_CONTINUES != 0 {
+        *prev.end_of(pixel)
+    } else {
+        r.small("depth")?
+    };
     if hit {
-        let id = r.small("object")?;
-        let z2 = r.small("z2")?;
+        *prev.end_of(pixel) = start;
         return Ok(Leaf::Hit {
             pixel,
             x,
             y,
             id,
-            z2,
+            z2: start,
         });
     }
-    let z2a: u64 = r.small("z2a")?;
     let d = r.signed()?;
-    let z2b = u64::try_from(i128::from(z2a) + d).map_err(|_| r.bad("segment end below 0"))?;
-    let n: usize = r.small("media count")?;
-    if n > 1 << 16 {
-        return Err(r.bad(format!("{n} media in one segment")));
+    let z2b = u64::try_from(i128::from(start) + d).map_err(|_| r.bad("segment end below 0"))?;
+    *prev.end_of(pixel) = z2b;
+    if flags & F_SAME_MEDIA == 0 {
+        let n: usize = r.small("media count")?;
+        if n > 1 << 16 {
+            return Err(r.bad(format!("{n} media in one segment")));
+        }
+        prev.media = (0..n)
+            .map(|_| r.small("medium"))
+            .collect::<Result<Vec<usize>, _>>()?;
     }
-    let media = (0..n)
-        .map(|_| r.small("medium"))
-        .collect::<Result<Vec<usize>, _>>()?;
     Ok(Leaf::Segment {
         pixel,
         x,
         y,
-        z2a,
+        z2a: start,
         z2b,
-        media,
+        media: prev.media.clone(),
     })
 }
 
-/// Message kinds on the leaf links.
-const K_WORK: u8 = 0;
-const K_TILE_START: u8 = 1;
-const K_END_OF_FRAME: u8 = 2;
-/// Work flags.
-const F_HIT: u8 = 1;
-const F_MEDIUM: u8 = 2;
-const F_SHADED: u8 = 4;
+/// Message kinds on the leaf links (the low two bits of the tag byte).
+const K_SEGMENT: u8 = 0;
+const K_HIT: u8 = 1;
+const K_TILE_START: u8 = 2;
+const K_END_OF_FRAME: u8 = 3;
 
 /// Whether `put_msg` can write `m` (the items of the leaf links).
 pub fn encodable(m: &Msg) -> bool {
     matches!(m, Msg::Work(_) | Msg::TileStart { .. } | Msg::EndOfFrame)
 }
 
-/// A message: its kind byte, then its fields. Only the leaf links' messages (see
-/// [`encodable`]); returns false, writing nothing, for any other.
-pub fn put_msg(out: &mut Vec<u8>, m: &Msg) -> bool {
+/// A message: its tag byte (kind and flags), then its fields. Only the leaf links' messages
+/// (see [`encodable`]); returns false, writing nothing, for any other.
+pub fn put_msg(out: &mut Vec<u8>, prev: &mut Prev, m: &Msg) -> bool {
     match m {
         Msg::Work(w) => {
-            out.push(K_WORK);
-            let flags = if matches!(w.leaf, Leaf::Hit { .. }) {
-                F_HIT
-            } else {
-                0
-            } | if w.medium.is_some() { F_MEDIUM } else { 0 }
-                | if w.shaded { F_SHADED } else { 0 };
-            out.push(flags);
-            put_leaf(out, &w.leaf);
+            let at = out.len();
+            out.push(0);
+            let kind = match w.leaf {
+                Leaf::Segment { .. } => K_SEGMENT,
+                Leaf::Hit { .. } => K_HIT,
+            };
+            let mut tag = kind | put_leaf(out, prev, &w.leaf);
             if let Some(md) = &w.medium {
+                tag |= F_MEDIUM;
                 put_medium(out, md);
             }
             if w.shaded {
+                tag |= F_SHADED;
                 put_colour(out, &w.colour);
             }
+            out[at] = tag;
         }
         Msg::TileStart { tile } => {
             out.push(K_TILE_START);
@@ -367,24 +442,24 @@ pub fn put_msg(out: &mut Vec<u8>, m: &Msg) -> bool {
     true
 }
 
-pub fn get_msg(r: &mut Reader<'_>, width: u32) -> Result<Msg, TraceError> {
-    match r.u8()? {
-        K_WORK => {
-            let flags = r.u8()?;
-            if flags & !(F_HIT | F_MEDIUM | F_SHADED) != 0 {
-                return Err(r.bad(format!("unknown work flags {flags:#x}")));
-            }
-            let leaf = get_leaf(r, flags & F_HIT != 0, width)?;
-            let medium = if flags & F_MEDIUM != 0 {
+pub fn get_msg(r: &mut Reader<'_>, prev: &mut Prev, width: u32) -> Result<Msg, TraceError> {
+    let tag = r.u8()?;
+    match tag & 3 {
+        K_SEGMENT | K_HIT => {
+            let leaf = get_leaf(r, prev, tag, tag & 3 == K_HIT, width)?;
+            let medium = if tag & F_MEDIUM != 0 {
                 Some(get_medium(r)?)
             } else {
                 None
             };
-            let (colour, shaded) = if flags & F_SHADED != 0 {
+            let (colour, shaded) = if tag & F_SHADED != 0 {
                 (get_colour(r)?, true)
             } else {
                 ([0; 3], false)
             };
+            if tag & !(F_ALL | 3) != 0 {
+                return Err(r.bad(format!("unknown item flags {tag:#x}")));
+            }
             Ok(Msg::Work(Box::new(Work {
                 leaf,
                 medium,
@@ -392,33 +467,49 @@ pub fn get_msg(r: &mut Reader<'_>, width: u32) -> Result<Msg, TraceError> {
                 shaded,
             })))
         }
-        K_TILE_START => Ok(Msg::TileStart {
+        K_TILE_START if tag == K_TILE_START => Ok(Msg::TileStart {
             tile: r.small("tile")?,
         }),
-        K_END_OF_FRAME => Ok(Msg::EndOfFrame),
-        k => Err(r.bad(format!("unknown item kind {k}"))),
+        K_END_OF_FRAME if tag == K_END_OF_FRAME => Ok(Msg::EndOfFrame),
+        _ => Err(r.bad(format!("unknown item tag {tag:#x}"))),
     }
 }
 
-/// An item: cycle − `prev` (the previous item's cycle; items are in cycle order), the
-/// stream, the message. Returns false for a message [`put_msg`] cannot write.
-pub fn put_item(out: &mut Vec<u8>, prev: u64, cycle: u64, stream: u32, m: &Msg) -> bool {
-    if !encodable(m) {
-        return false;
-    }
-    put_varint(out, u128::from(cycle - prev));
-    put_varint(out, u128::from(stream));
-    put_msg(out, m)
+/// Writes items in cycle order, each after the previous one of its stream.
+#[derive(Debug, Clone)]
+pub struct Encoder {
+    streams: u32,
+    last: u64,
+    prev: Vec<Prev>,
+    pub body: Vec<u8>,
+    pub items: u64,
 }
 
-pub fn get_item(r: &mut Reader<'_>, prev: u64, width: u32) -> Result<Item, TraceError> {
-    let d: u64 = r.small("cycle step")?;
-    let cycle = prev
-        .checked_add(d)
-        .ok_or_else(|| r.bad("cycle beyond 2^64"))?;
-    let stream = r.small("stream")?;
-    let msg = get_msg(r, width)?;
-    Ok(Item { cycle, stream, msg })
+impl Encoder {
+    /// An encoder of `streams` streams of an image of `pixels` pixels.
+    pub fn new(streams: u32, pixels: usize) -> Self {
+        Encoder {
+            streams: streams.max(1),
+            last: 0,
+            prev: vec![Prev::new(pixels); streams.max(1) as usize],
+            body: Vec::new(),
+            items: 0,
+        }
+    }
+
+    /// An item: one number (cycle − the previous item's cycle) × streams + stream, then the
+    /// message. Returns false, writing nothing, for a message [`put_msg`] cannot write.
+    pub fn item(&mut self, cycle: u64, stream: u32, m: &Msg) -> bool {
+        if !encodable(m) || stream >= self.streams || cycle < self.last {
+            return false;
+        }
+        let head = u128::from(cycle - self.last) * u128::from(self.streams) + u128::from(stream);
+        put_varint(&mut self.body, head);
+        put_msg(&mut self.body, &mut self.prev[stream as usize], m);
+        self.last = cycle;
+        self.items += 1;
+        true
+    }
 }
 
 // ---- the file ----
@@ -557,23 +648,39 @@ pub fn read_header(file: &[u8]) -> Result<(Header, &[u8]), TraceError> {
 
 /// Decodes every item of a checked body: per stream, in cycle order.
 pub fn read_items(h: &Header, body: &[u8]) -> Result<Vec<Vec<Item>>, TraceError> {
+    if h.streams == 0 || h.streams > 1 << 16 {
+        return Err(TraceError::Corrupted(format!("{} streams", h.streams)));
+    }
+    let n = u128::from(h.streams);
     let mut streams: Vec<Vec<Item>> = (0..h.streams).map(|_| Vec::new()).collect();
+    let pixels = h.width as usize * h.height as usize;
+    if pixels > 1 << 28 {
+        return Err(TraceError::Corrupted(format!(
+            "a {}x{} image",
+            h.width, h.height
+        )));
+    }
+    let mut prev = vec![Prev::new(pixels); h.streams as usize];
     let mut r = Reader::new(body, "item");
-    let mut prev = 0;
+    let mut last = 0u64;
     for k in 0..h.items {
-        let it = get_item(&mut r, prev, h.width).map_err(|e| match e {
+        let named = |e: TraceError| match e {
             TraceError::Corrupted(m) => TraceError::Corrupted(format!("item {k}: {m}")),
             e => e,
-        })?;
-        prev = it.cycle;
-        let s = it.stream as usize;
-        let Some(v) = streams.get_mut(s) else {
-            return Err(TraceError::Corrupted(format!(
-                "item {k}: stream {s}, but the trace has {} stream(s)",
-                h.streams
-            )));
         };
-        v.push(it);
+        let head = r.varint().map_err(named)?;
+        let stream = (head % n) as usize;
+        let cycle = u64::try_from(head / n)
+            .ok()
+            .and_then(|d| last.checked_add(d))
+            .ok_or_else(|| named(r.bad("cycle beyond 2^64")))?;
+        let msg = get_msg(&mut r, &mut prev[stream], h.width).map_err(named)?;
+        last = cycle;
+        streams[stream].push(Item {
+            cycle,
+            stream: stream as u32,
+            msg,
+        });
     }
     if !r.at_end() {
         return Err(TraceError::Corrupted(format!(
@@ -649,6 +756,29 @@ mod tests {
                 msg: Msg::Work(Work::new(hit)),
             },
             Item {
+                cycle: 5,
+                stream: 0,
+                msg: Msg::Work(Work::new(Leaf::Segment {
+                    pixel: 11,
+                    x: 3,
+                    y: 1,
+                    z2a: 4000,
+                    z2b: 4100,
+                    media: vec![0, 2],
+                })),
+            },
+            Item {
+                cycle: 6,
+                stream: 0,
+                msg: Msg::Work(Work::new(Leaf::Hit {
+                    pixel: 11,
+                    x: 3,
+                    y: 1,
+                    id: 1,
+                    z2: 4100,
+                })),
+            },
+            Item {
                 cycle: 9,
                 stream: 0,
                 msg: Msg::Work(shaded),
@@ -667,17 +797,15 @@ mod tests {
     }
 
     fn file() -> Vec<u8> {
-        let mut body = Vec::new();
-        let mut prev = 0;
+        let mut e = Encoder::new(2, 32);
         for it in items() {
-            assert!(put_item(&mut body, prev, it.cycle, it.stream, &it.msg));
-            prev = it.cycle;
+            assert!(e.item(it.cycle, it.stream, &it.msg));
         }
         let h = Header {
-            items: items().len() as u64,
+            items: e.items,
             ..header()
         };
-        write(&h, &body)
+        write(&h, &e.body)
     }
 
     #[test]
@@ -696,9 +824,26 @@ mod tests {
 
     #[test]
     fn other_messages_are_not_written() {
-        let mut v = Vec::new();
-        assert!(!put_item(&mut v, 0, 1, 0, &Msg::Done { x: 0, y: 0 }));
-        assert!(v.is_empty());
+        let mut e = Encoder::new(1, 1);
+        assert!(!e.item(1, 0, &Msg::Done { x: 0, y: 0 }));
+        assert!(e.body.is_empty());
+    }
+
+    #[test]
+    fn a_run_of_one_pixel_costs_a_few_bytes_per_leaf() {
+        let mut e = Encoder::new(1, 80);
+        for k in 0..100u64 {
+            let leaf = Leaf::Segment {
+                pixel: 70,
+                x: 6,
+                y: 1,
+                z2a: 1000 + 2 * k,
+                z2b: 1002 + 2 * k,
+                media: vec![3],
+            };
+            assert!(e.item(50 + 3 * k, 0, &Msg::Work(Work::new(leaf))));
+        }
+        assert!(e.body.len() < 3 * 100 + 10, "{} bytes", e.body.len());
     }
 
     #[test]

@@ -47,7 +47,7 @@ fn header() -> vvt::Header {
 /// The live run, the captured run and the file.
 fn capture(setup: &Setup<'_>, link: &str) -> (CycleRun, CycleRun, Vec<u8>) {
     let live = vv_cycle::run(setup).unwrap();
-    let mut cap = Capture::new(link).unwrap();
+    let mut cap = Capture::new(link, setup.pixels()).unwrap();
     let captured = vv_cycle::run_with(setup, &mut [&mut cap]).unwrap();
     assert!(cap.unencodable.is_none(), "{:?}", cap.unencodable);
     assert_eq!(cap.streams(), setup.arch.cycle.pipelines);

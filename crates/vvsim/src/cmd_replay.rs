@@ -64,7 +64,8 @@ struct ReplayReport {
     width: u32,
     height: u32,
     pixels: u64,
-    /// The replayed frame: the same fields as `run`'s `cycle`.
+    /// The replayed frame: the same fields as `run`'s report (cycles, units, fifos, …).
+    #[serde(flatten)]
     cycle: vv_cycle::report::CycleReport,
     /// cycle.cycles − trace.captured_cycles.
     cycles_vs_captured: i64,

@@ -71,7 +71,7 @@ pub(crate) struct RunInputs {
 }
 
 fn parse_capture(s: &str) -> Result<String, String> {
-    vv_cycle::capture::Capture::new(s).map(|_| s.to_string())
+    vv_cycle::capture::Capture::new(s, 0).map(|_| s.to_string())
 }
 
 fn parse_window(s: &str) -> Result<Window, String> {
@@ -130,7 +130,7 @@ pub(crate) fn run_cycle(
                 .collect();
             crate::io::guard_output(p, &inputs)?;
             crate::io::check_writable(p)?;
-            Some(vv_cycle::capture::Capture::new(link).map_err(fail)?)
+            Some(vv_cycle::capture::Capture::new(link, setup.pixels()).map_err(fail)?)
         }
         _ => None,
     };
