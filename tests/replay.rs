@@ -249,9 +249,9 @@ fn another_downstream_architecture_gives_its_own_cycles() {
         .collect();
     assert!(ignored.contains(&"cycle.pipelines"), "{ignored:?}");
     assert_eq!(w["pipelines"], 1, "the trace fixes the pipelines");
-    assert_eq!(
-        w["fifos"]["p0.texture->shader"]["capacity"], 128,
-        "wide's link"
+    assert!(
+        !ignored.iter().any(|p| p.starts_with("cycle.units.memory")),
+        "wide's memory (128 bytes per cycle) is downstream: taken, not ignored: {ignored:?}"
     );
     // An upstream --set is refused.
     let o = replay(&trace, &dir.join("bad"), &["--set", "cycle.pipelines=2"]);

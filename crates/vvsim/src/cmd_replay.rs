@@ -121,8 +121,12 @@ pub(crate) fn replay(
             format!("the trace's link `{}` cannot be replayed", h.link),
         )
     })?;
-    let captured = ArchConfig::parse(&h.arch_ron, "<trace architecture>")
-        .map_err(|e| bad(trace, format!("corrupted trace: its architecture: {e}")))?;
+    let captured = ArchConfig::parse(&h.arch_ron, "<trace architecture>").map_err(|e| {
+        bad(
+            trace,
+            format!("the trace's architecture does not load (capture it again): {e}"),
+        )
+    })?;
     let scene = vv_scene::Scene::parse(
         &h.scene_src,
         &h.scene_name,
@@ -170,9 +174,12 @@ pub(crate) fn replay(
             &mut ignored,
         );
     }
-    // Outputs: checked before anything runs; none may overwrite the trace or the arch file.
+    // Outputs: checked before anything runs; none may overwrite the trace, the arch file or a
+    // texture layer.
+    let layers = scene.layer_files(Path::new(&h.scene_base));
     let inputs: Vec<&Path> = std::iter::once(trace)
         .chain(arch_args.arch.as_deref())
+        .chain(layers.iter().map(PathBuf::as_path))
         .collect();
     let created = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
