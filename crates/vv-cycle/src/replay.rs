@@ -114,7 +114,7 @@ impl Stage {
         m.cycle.links.done_feedback = l.done_feedback;
         m.cycle.links.accumulator_to_memory = l.accumulator_to_memory;
         m.cycle.links.memory_to_accumulator = l.memory_to_accumulator;
-        m.area = chosen.area.clone();
+        m.area = chosen.area;
         m
     }
 }

@@ -256,11 +256,11 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             golden,
             mut trace,
         } => {
-            trace.inputs = trace_args::RunInputs {
+            trace.inputs = Box::new(trace_args::RunInputs {
                 scene: scene.scene.clone(),
                 arch: arch.arch.clone(),
                 overrides: arch.set.clone(),
-            };
+            });
             trace_args::install(trace);
             cmd_run::run(&scene, &out, no_truth, &arch, &golden)
         }

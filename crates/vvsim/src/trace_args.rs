@@ -56,7 +56,7 @@ pub(crate) struct TraceArgs {
     pub(crate) trace_out: Option<PathBuf>,
     /// What the run reads, for the trace's header (set by the command, not a flag).
     #[arg(skip)]
-    pub(crate) inputs: RunInputs,
+    pub(crate) inputs: Box<RunInputs>,
 }
 
 /// The files and overrides of the run being traced (the header of a captured trace).
