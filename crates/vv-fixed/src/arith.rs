@@ -7,6 +7,19 @@
 //! Raw inputs must be in range of their formats (as [`crate::Fx`]
 //! guarantees); for out-of-range raws the result is unspecified but the code
 //! still never panics (all intermediate arithmetic wraps).
+//!
+//! Two paths, one semantics. Every public operation first tries the *fast
+//! path*: when the result format's words fit an `i64` (every signed format,
+//! unsigned ones below 64 bits: [`QFormat::fits_i64`]) and the operands and
+//! the exact intermediate value fit an `i64` too, the whole operation runs in
+//! 64-bit integers (the common hardware case: no i128 shifts or compares).
+//! Anything else — a wide product, an alignment or rounding shift of 64 bits
+//! or more, a left shift that overflows — falls through to the *exact path*
+//! (`i128`, then 256 bits), which is the reference: the module [`exact`]
+//! exposes it, and the proptest `fast_path_equals_exact_path` in
+//! `tests/arith_props.rs` checks the two agree bit for bit (raw word and
+//! [`Status`]) on random formats and operands, every rounding and overflow
+//! mode, at the edges of the ranges.
 
 use crate::format::{Overflow, QFormat, Rounding};
 use crate::wide::I256;
@@ -182,96 +195,296 @@ pub(crate) fn requant_wide(v: I256, frac: i32, out: &QFormat) -> (i128, Status) 
     finish(out, q.to_i128(), q.is_neg(), q.lo, !rem_zero)
 }
 
+/// The exact path alone (i128, then 256 bits): the reference the fast path
+/// is checked against. Same signatures and results as the functions of
+/// [`crate::arith`].
+pub mod exact {
+    use super::*;
+
+    /// Requantises the raw word `a` of format `fa` into `out`.
+    #[inline]
+    pub fn requantise(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
+        requant_i128(a, fa.frac(), out)
+    }
+
+    /// Aligns two raws to their common (finer) fraction; the i128 path covers
+    /// alignment shifts up to 62, which is every pair of formats whose
+    /// `frac_bits` differ by less than 63.
+    #[inline]
+    pub(crate) fn add_exact(a: i128, fa: i32, b: i128, fb: i32, out: &QFormat) -> (i128, Status) {
+        if fa == fb && fb == out.frac() {
+            // one binary point throughout: the plain adder plus a range check
+            let v = a.wrapping_add(b);
+            return finish(out, Some(v), v < 0, v as u128, false);
+        }
+        let g = fa.max(fb);
+        let da = (g - fa) as u32;
+        let db = (g - fb) as u32;
+        if da.max(db) <= 62 {
+            requant_i128((a << da).wrapping_add(b << db), g, out)
+        } else {
+            let s = I256::from_i128(a).shl(da).add(I256::from_i128(b).shl(db));
+            requant_wide(s, g, out)
+        }
+    }
+
+    /// `a + b` into `out`.
+    #[inline]
+    pub fn add(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
+        add_exact(a, fa.frac(), b, fb.frac(), out)
+    }
+
+    /// `a - b` into `out`.
+    #[inline]
+    pub fn sub(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
+        add_exact(a, fa.frac(), b.wrapping_neg(), fb.frac(), out)
+    }
+
+    /// `a * b` into `out`; the full double-width product is kept.
+    #[inline]
+    pub fn mul(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
+        let f = fa.frac() + fb.frac();
+        const LIM: i128 = 1 << 63;
+        if (-LIM..LIM).contains(&a) && (-LIM..LIM).contains(&b) {
+            requant_i128(a * b, f, out)
+        } else {
+            let mag = a.unsigned_abs().wrapping_mul(b.unsigned_abs());
+            let neg = (a < 0) != (b < 0);
+            requant_wide(I256::from_sign_mag(neg, mag), f, out)
+        }
+    }
+
+    /// `-a` into `out`.
+    #[inline]
+    pub fn neg(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
+        requant_i128(a.wrapping_neg(), fa.frac(), out)
+    }
+
+    /// `|a|` into `out`.
+    #[inline]
+    pub fn abs(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
+        requant_i128(a.wrapping_abs(), fa.frac(), out)
+    }
+
+    /// `a * 2^n` into `out` (a left shift when `out` has `fa`'s fraction).
+    #[inline]
+    pub fn shl(a: i128, fa: &QFormat, n: u32, out: &QFormat) -> (i128, Status) {
+        requant_i128(a, fa.frac() - n.min(SHIFT_CLAMP) as i32, out)
+    }
+
+    /// `a * 2^(-n)` into `out` (an arithmetic right shift when `out` has `fa`'s
+    /// fraction; the dropped bits are rounded per `out.rounding`).
+    #[inline]
+    pub fn shr(a: i128, fa: &QFormat, n: u32, out: &QFormat) -> (i128, Status) {
+        requant_i128(a, fa.frac() + n.min(SHIFT_CLAMP) as i32, out)
+    }
+
+    /// Exact comparison of values in possibly different formats.
+    #[inline]
+    pub fn cmp(a: i128, fa: &QFormat, b: i128, fb: &QFormat) -> Ordering {
+        let (fa, fb) = (fa.frac(), fb.frac());
+        let g = fa.max(fb);
+        let da = (g - fa) as u32;
+        let db = (g - fb) as u32;
+        if da.max(db) <= 62 {
+            (a << da).cmp(&(b << db))
+        } else {
+            I256::from_i128(a).shl(da).cmp(I256::from_i128(b).shl(db))
+        }
+    }
+}
+
+/// Whether the exact rounded value `v · 2^(−frac)` can be requantised into
+/// `out` on the fast path: the result's words fit an i64 and the value does.
+#[inline(always)]
+fn fast_ok(out: &QFormat) -> bool {
+    out.fits_i64()
+}
+
+/// The fast path's range of `out` (which [`fast_ok`]): (min, max) raw words.
+#[inline(always)]
+fn range64(out: &QFormat) -> (i64, i64) {
+    let t = out.bits();
+    if out.signed {
+        let min = i64::MIN >> (64 - t);
+        (min, !min)
+    } else {
+        // t < 64 (fits_i64)
+        (0, (u64::MAX >> (64 - t)) as i64)
+    }
+}
+
+/// Overflow handling on the fast path (same as [`finish`] for values that
+/// fit an i64).
+#[inline(always)]
+fn finish64(out: &QFormat, q: i64, inexact: bool) -> (i128, Status) {
+    let (min, max) = range64(out);
+    if q >= min && q <= max {
+        return (
+            q as i128,
+            Status {
+                overflow: false,
+                inexact,
+            },
+        );
+    }
+    let r = match out.overflow {
+        Overflow::Saturate => {
+            if q < 0 {
+                min
+            } else {
+                max
+            }
+        }
+        Overflow::Wrap => {
+            let t = out.bits();
+            if out.signed {
+                (q << (64 - t)) >> (64 - t)
+            } else {
+                q & max
+            }
+        }
+    };
+    (
+        r as i128,
+        Status {
+            overflow: true,
+            inexact,
+        },
+    )
+}
+
+/// The fast requantisation of `v · 2^(−frac)` into `out`, or None when the
+/// exact path must do it (a shift of 63 bits or more, a left shift that
+/// leaves the i64). Only called when [`fast_ok`]`(out)`.
+#[inline(always)]
+fn requant64(v: i64, frac: i32, out: &QFormat) -> Option<(i128, Status)> {
+    let d = out.frac() as i64 - frac as i64;
+    if d == 0 {
+        return Some(finish64(out, v, false));
+    }
+    if v == 0 {
+        return Some((0, Status::default()));
+    }
+    if d > 0 {
+        if d >= 63 || (v.unsigned_abs().leading_zeros() as i64) <= d {
+            return None;
+        }
+        return Some(finish64(out, v << d, false));
+    }
+    let n = -d;
+    if n >= 63 {
+        return None;
+    }
+    let n = n as u32;
+    let q = v >> n;
+    let rem = (v as u64) & ((1u64 << n) - 1);
+    let half = 1u64 << (n - 1);
+    let q = if round_up(out.rounding, rem.cmp(&half), q & 1 == 1, rem == 0) {
+        q + 1
+    } else {
+        q
+    };
+    Some(finish64(out, q, rem != 0))
+}
+
+/// Requantisation with the fast path first (what every public operation
+/// ends in).
+#[inline(always)]
+pub(crate) fn requant(v: i128, frac: i32, out: &QFormat) -> (i128, Status) {
+    if fast_ok(out) {
+        if let Ok(v) = i64::try_from(v) {
+            if let Some(r) = requant64(v, frac, out) {
+                return r;
+            }
+        }
+    }
+    requant_i128(v, frac, out)
+}
+
+/// `x · 2^s` when it stays inside an i64.
+#[inline(always)]
+fn shl64(x: i64, s: u32) -> Option<i64> {
+    (s < 63 && x.unsigned_abs().leading_zeros() > s).then(|| x << s)
+}
+
 /// Requantises the raw word `a` of format `fa` into `out`.
 #[inline]
 pub fn requantise(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
-    requant_i128(a, fa.frac(), out)
+    requant(a, fa.frac(), out)
 }
 
-/// Aligns two raws to their common (finer) fraction; the i128 path covers
-/// alignment shifts up to 62, which is every pair of formats whose
-/// `frac_bits` differ by less than 63.
-#[inline]
-fn add_exact(a: i128, fa: i32, b: i128, fb: i32, out: &QFormat) -> (i128, Status) {
-    if fa == fb && fb == out.frac() {
-        // one binary point throughout: the plain adder plus a range check
-        let v = a.wrapping_add(b);
-        return finish(out, Some(v), v < 0, v as u128, false);
+/// `a + b` (aligned to the finer fraction) on the fast path, or None.
+#[inline(always)]
+fn add64(a: i128, fa: i32, b: i128, fb: i32, out: &QFormat) -> Option<(i128, Status)> {
+    if !fast_ok(out) {
+        return None;
     }
+    let (a, b) = (i64::try_from(a).ok()?, i64::try_from(b).ok()?);
     let g = fa.max(fb);
-    let da = (g - fa) as u32;
-    let db = (g - fb) as u32;
-    if da.max(db) <= 62 {
-        requant_i128((a << da).wrapping_add(b << db), g, out)
-    } else {
-        let s = I256::from_i128(a).shl(da).add(I256::from_i128(b).shl(db));
-        requant_wide(s, g, out)
-    }
+    let v = shl64(a, (g - fa) as u32)?.checked_add(shl64(b, (g - fb) as u32)?)?;
+    requant64(v, g, out)
 }
 
 /// `a + b` into `out`.
 #[inline]
 pub fn add(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
-    add_exact(a, fa.frac(), b, fb.frac(), out)
+    let (fa, fb) = (fa.frac(), fb.frac());
+    add64(a, fa, b, fb, out).unwrap_or_else(|| exact::add_exact(a, fa, b, fb, out))
 }
 
 /// `a - b` into `out`.
 #[inline]
 pub fn sub(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
-    add_exact(a, fa.frac(), b.wrapping_neg(), fb.frac(), out)
+    let (fa, fb) = (fa.frac(), fb.frac());
+    let nb = b.wrapping_neg();
+    add64(a, fa, nb, fb, out).unwrap_or_else(|| exact::add_exact(a, fa, nb, fb, out))
 }
 
 /// `a * b` into `out`; the full double-width product is kept.
 #[inline]
 pub fn mul(a: i128, fa: &QFormat, b: i128, fb: &QFormat, out: &QFormat) -> (i128, Status) {
-    let f = fa.frac() + fb.frac();
-    const LIM: i128 = 1 << 63;
-    if (-LIM..LIM).contains(&a) && (-LIM..LIM).contains(&b) {
-        requant_i128(a * b, f, out)
-    } else {
-        let mag = a.unsigned_abs().wrapping_mul(b.unsigned_abs());
-        let neg = (a < 0) != (b < 0);
-        requant_wide(I256::from_sign_mag(neg, mag), f, out)
+    if fast_ok(out) {
+        if let (Ok(x), Ok(y)) = (i64::try_from(a), i64::try_from(b)) {
+            if let Some(p) = x.checked_mul(y) {
+                if let Some(r) = requant64(p, fa.frac() + fb.frac(), out) {
+                    return r;
+                }
+            }
+        }
     }
+    exact::mul(a, fa, b, fb, out)
 }
 
 /// `-a` into `out`.
 #[inline]
 pub fn neg(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
-    requant_i128(a.wrapping_neg(), fa.frac(), out)
+    requant(a.wrapping_neg(), fa.frac(), out)
 }
 
 /// `|a|` into `out`.
 #[inline]
 pub fn abs(a: i128, fa: &QFormat, out: &QFormat) -> (i128, Status) {
-    requant_i128(a.wrapping_abs(), fa.frac(), out)
+    requant(a.wrapping_abs(), fa.frac(), out)
 }
 
 /// `a * 2^n` into `out` (a left shift when `out` has `fa`'s fraction).
 #[inline]
 pub fn shl(a: i128, fa: &QFormat, n: u32, out: &QFormat) -> (i128, Status) {
-    requant_i128(a, fa.frac() - n.min(SHIFT_CLAMP) as i32, out)
+    requant(a, fa.frac() - n.min(SHIFT_CLAMP) as i32, out)
 }
 
 /// `a * 2^(-n)` into `out` (an arithmetic right shift when `out` has `fa`'s
 /// fraction; the dropped bits are rounded per `out.rounding`).
 #[inline]
 pub fn shr(a: i128, fa: &QFormat, n: u32, out: &QFormat) -> (i128, Status) {
-    requant_i128(a, fa.frac() + n.min(SHIFT_CLAMP) as i32, out)
+    requant(a, fa.frac() + n.min(SHIFT_CLAMP) as i32, out)
 }
 
 /// Exact comparison of values in possibly different formats.
 #[inline]
 pub fn cmp(a: i128, fa: &QFormat, b: i128, fb: &QFormat) -> Ordering {
-    let (fa, fb) = (fa.frac(), fb.frac());
-    let g = fa.max(fb);
-    let da = (g - fa) as u32;
-    let db = (g - fb) as u32;
-    if da.max(db) <= 62 {
-        (a << da).cmp(&(b << db))
-    } else {
-        I256::from_i128(a).shl(da).cmp(I256::from_i128(b).shl(db))
-    }
+    exact::cmp(a, fa, b, fb)
 }
 
 #[cfg(test)]

@@ -151,6 +151,14 @@ impl QFormat {
         self.frac_bits.clamp(MIN_FRAC_BITS, MAX_FRAC_BITS) as i32
     }
 
+    /// Whether every raw word of this format fits an `i64` (every signed
+    /// format, unsigned ones below 64 bits): the condition of the arithmetic's
+    /// fast path on its result format (`arith`, module comment).
+    #[inline(always)]
+    pub fn fits_i64(&self) -> bool {
+        self.signed || self.bits() < 64
+    }
+
     /// Smallest raw integer.
     #[inline]
     pub fn min_raw(&self) -> i128 {
@@ -228,7 +236,7 @@ impl QFormat {
             };
         }
         let (mant, exp) = decompose(x);
-        Ok(crate::arith::requant_i128(mant, -exp, self))
+        Ok(crate::arith::requant(mant, -exp, self))
     }
 }
 

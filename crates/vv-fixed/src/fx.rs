@@ -29,7 +29,7 @@ impl Fx {
     /// (useful for feeding raw words that come from elsewhere).
     pub fn from_raw_overflowing(raw: i128, fmt: QFormat) -> Result<(Fx, Status), FxError> {
         fmt.validate()?;
-        let (r, st) = arith::requant_i128(raw, fmt.frac(), &fmt);
+        let (r, st) = arith::requant(raw, fmt.frac(), &fmt);
         Ok((Fx { raw: r, fmt }, st))
     }
 

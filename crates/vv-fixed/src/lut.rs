@@ -9,7 +9,7 @@
 //! Tables are built once (allocation only in `new`); evaluation is integer
 //! arithmetic with no allocation.
 
-use crate::arith::{requant_i128, Status};
+use crate::arith::{requant, Status};
 use crate::format::{pow2, QFormat, Rounding};
 use crate::fx::Fx;
 use crate::FxError;
@@ -423,7 +423,7 @@ impl FunctionUnit for Reciprocal {
         let (y, fy) = self.mantissa(r, p);
         let y = if raw < 0 { -y } else { y };
         // 1/x = y * 2^-fy * 2^(f - p)
-        requant_i128(y, fy + p as i32 - self.input.frac(), &self.output)
+        requant(y, fy + p as i32 - self.input.frac(), &self.output)
     }
 
     fn reference(&self, x: f64) -> f64 {
@@ -508,7 +508,7 @@ impl FunctionUnit for Log2 {
         let (y, s) = self.t.approx(r - (1u128 << p), p);
         let fy = (self.t.fe + s) as i32;
         let e = p as i128 - self.input.frac() as i128;
-        requant_i128((e << fy) + y, fy, &self.output)
+        requant((e << fy) + y, fy, &self.output)
     }
 
     fn reference(&self, x: f64) -> f64 {
@@ -608,7 +608,7 @@ impl FunctionUnit for Exp2 {
         let (g, s) = self.t.approx(t, width);
         let fy = (self.t.fe + s) as i32;
         let y = (1i128 << fy) + g;
-        requant_i128(y, fy - n, &self.output)
+        requant(y, fy - n, &self.output)
     }
 
     fn reference(&self, x: f64) -> f64 {

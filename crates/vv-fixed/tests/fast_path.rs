@@ -1,0 +1,196 @@
+//! The 64-bit fast path of `vv_fixed::arith` against its exact (i128 / 256-bit) path:
+//! every public operation must return the same raw word and the same `Status` as
+//! `arith::exact`, on random formats and operands, in every rounding and overflow mode,
+//! with the operands drawn at the edges (min and max words, 0, ±1, exact half-way cases of
+//! the rounding shift, negative values) and beyond the formats' ranges (the datapaths hand
+//! exact intermediate values of more bits than their nominal format to `requantise`).
+
+use proptest::prelude::*;
+use vv_fixed::{arith, Overflow, QFormat, Rounding};
+
+fn rounding() -> impl Strategy<Value = Rounding> {
+    prop_oneof![
+        Just(Rounding::Truncate),
+        Just(Rounding::HalfUp),
+        Just(Rounding::HalfEven)
+    ]
+}
+
+fn overflow() -> impl Strategy<Value = Overflow> {
+    prop_oneof![Just(Overflow::Saturate), Just(Overflow::Wrap)]
+}
+
+/// Valid formats; the fraction is near the word most of the time (where the fast path runs,
+/// and where shifts between formats are short), anywhere in range otherwise.
+fn fmt() -> impl Strategy<Value = QFormat> {
+    (
+        prop_oneof![1u8..=64, Just(63u8), Just(64u8), Just(1u8), Just(32u8)],
+        any::<bool>(),
+        any::<u8>(),
+        -64i8..=120,
+        rounding(),
+        overflow(),
+    )
+        .prop_map(|(t, signed, sel, wide_frac, r, o)| {
+            let frac = match sel % 4 {
+                0 | 1 => (sel as i16 / 4 % (t as i16 + 1)) as i8,
+                2 => (sel as i16 / 4 % 40 - 20) as i8,
+                _ => wide_frac,
+            };
+            QFormat::new(t, frac, signed, r, o).unwrap()
+        })
+}
+
+/// An operand for a format: its edges, small values, a half-way case of a shift by
+/// `shift` bits (low bits exactly 1000…0, either sign), any word in range, or any i128.
+fn pick(f: &QFormat, r: u128, sel: u8, shift: u32) -> i128 {
+    let (min, max) = (f.min_raw(), f.max_raw());
+    let any_in = min + (r % ((max - min) as u128 + 1)) as i128;
+    match sel % 12 {
+        0 => min,
+        1 => max,
+        2 => 0.clamp(min, max),
+        3 => 1.clamp(min, max),
+        4 => (-1).clamp(min, max),
+        5 => max - 1,
+        6 => min + 1,
+        7 | 8 => {
+            // half-way: k·2^n + 2^(n−1), with k of either sign, kept in range when possible
+            let n = shift.clamp(1, 62);
+            let k = (any_in >> n).clamp(-(1 << 60), 1 << 60);
+            let v = (k << n) + (1i128 << (n - 1));
+            if sel % 12 == 8 {
+                -v
+            } else {
+                v
+            }
+        }
+        9 => r as i128, // anything, mostly far outside the format
+        10 => (r as i64) as i128,
+        _ => any_in,
+    }
+}
+
+fn operand() -> impl Strategy<Value = (QFormat, u128, u8)> {
+    (fmt(), any::<u128>(), any::<u8>())
+}
+
+fn cfg() -> ProptestConfig {
+    ProptestConfig {
+        cases: 2048,
+        ..ProptestConfig::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(cfg())]
+
+    #[test]
+    fn fast_path_equals_exact_path(
+        (fa, ra, sa) in operand(),
+        (fb, rb, sb) in operand(),
+        out in fmt(),
+        n in prop_oneof![0u32..70, any::<u32>()],
+    ) {
+        // half-way cases of the shift each operation rounds by
+        let sh_a = (fa.frac_bits as i32 - out.frac_bits as i32).unsigned_abs();
+        let sh_ab = (fa.frac_bits as i32 + fb.frac_bits as i32 - out.frac_bits as i32)
+            .unsigned_abs();
+        let a = pick(&fa, ra, sa, sh_a);
+        let b = pick(&fb, rb, sb, if sb % 2 == 0 { sh_ab } else { sh_a });
+        prop_assert_eq!(arith::requantise(a, &fa, &out), arith::exact::requantise(a, &fa, &out));
+        prop_assert_eq!(arith::add(a, &fa, b, &fb, &out), arith::exact::add(a, &fa, b, &fb, &out));
+        prop_assert_eq!(arith::sub(a, &fa, b, &fb, &out), arith::exact::sub(a, &fa, b, &fb, &out));
+        prop_assert_eq!(arith::mul(a, &fa, b, &fb, &out), arith::exact::mul(a, &fa, b, &fb, &out));
+        prop_assert_eq!(arith::neg(a, &fa, &out), arith::exact::neg(a, &fa, &out));
+        prop_assert_eq!(arith::abs(a, &fa, &out), arith::exact::abs(a, &fa, &out));
+        prop_assert_eq!(arith::shl(a, &fa, n, &out), arith::exact::shl(a, &fa, n, &out));
+        prop_assert_eq!(arith::shr(a, &fa, n, &out), arith::exact::shr(a, &fa, n, &out));
+        prop_assert_eq!(arith::cmp(a, &fa, b, &fb), arith::exact::cmp(a, &fa, b, &fb));
+        // one binary point throughout (the plain adder), with the same operands
+        prop_assert_eq!(arith::add(a, &out, b, &out, &out), arith::exact::add(a, &out, b, &out, &out));
+        prop_assert_eq!(arith::sub(a, &out, b, &out, &out), arith::exact::sub(a, &out, b, &out, &out));
+    }
+
+    /// Requantisation by a short right shift (the child update's case), every mode, with the
+    /// value exactly half-way, just below and just above, of both signs.
+    #[test]
+    fn rounding_edges_agree(k in any::<i64>(), n in 1u32..=62, t in 1u8..=64, signed in any::<bool>(),
+                            r in rounding(), o in overflow(), frac in -20i8..=40) {
+        let out = QFormat::new(t, frac, signed, r, o).unwrap();
+        let fine = QFormat::signed(64, (frac as i32 + n as i32).min(120) as i8);
+        let n = (fine.frac_bits as i32 - frac as i32) as u32;
+        if n == 0 { return Ok(()); }
+        let base = ((k >> n.min(63)) as i128) << n;
+        for d in [-1i128, 0, 1] {
+            for v in [base + (1i128 << (n - 1)) + d, -(base + (1i128 << (n - 1)) + d)] {
+                prop_assert_eq!(arith::requantise(v, &fine, &out), arith::exact::requantise(v, &fine, &out));
+            }
+        }
+    }
+}
+
+/// Directed edges: the largest and smallest words of 63- and 64-bit formats (where the
+/// fast path's 64-bit range, shifts and saturation are tightest), every mode.
+#[test]
+fn extreme_words_agree() {
+    let modes = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven];
+    for t in [1u8, 2, 31, 32, 62, 63, 64] {
+        for signed in [true, false] {
+            for r in modes {
+                for o in [Overflow::Saturate, Overflow::Wrap] {
+                    for frac in [-3i8, 0, 1, 7, 62, 63, 64] {
+                        let f = QFormat::new(t, frac, signed, r, o).unwrap();
+                        let vals = [
+                            f.min_raw(),
+                            f.max_raw(),
+                            f.max_raw() + 1,
+                            f.min_raw() - 1,
+                            i64::MAX as i128,
+                            i64::MIN as i128,
+                            i64::MIN as i128 + 1,
+                            -(1i128 << 62),
+                            1 << 62,
+                            (1 << 62) + (1 << 61),
+                            -3,
+                            3,
+                        ];
+                        for &a in &vals {
+                            for &b in &vals {
+                                for g in [f, QFormat::signed(64, frac), QFormat::signed(16, 3)] {
+                                    assert_eq!(
+                                        arith::requantise(a, &g, &f),
+                                        arith::exact::requantise(a, &g, &f),
+                                        "{a} {g:?} {f:?}"
+                                    );
+                                    assert_eq!(
+                                        arith::add(a, &g, b, &f, &f),
+                                        arith::exact::add(a, &g, b, &f, &f)
+                                    );
+                                    assert_eq!(
+                                        arith::sub(a, &f, b, &g, &f),
+                                        arith::exact::sub(a, &f, b, &g, &f)
+                                    );
+                                    assert_eq!(
+                                        arith::mul(a, &g, b, &f, &f),
+                                        arith::exact::mul(a, &g, b, &f, &f)
+                                    );
+                                    for n in [0u32, 1, 2, 62, 63, 64, 200] {
+                                        assert_eq!(
+                                            arith::shr(a, &g, n, &f),
+                                            arith::exact::shr(a, &g, n, &f)
+                                        );
+                                        assert_eq!(
+                                            arith::shl(a, &g, n, &f),
+                                            arith::exact::shl(a, &g, n, &f)
+                                        );
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
