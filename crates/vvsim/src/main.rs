@@ -3,12 +3,14 @@
 //! is the run report. Every failure ends the process with one line on stderr and an exit code
 //! (`failure.rs`): 2 bad input, 3 the simulated hardware deadlocked, 4 a model bug.
 
+mod cmd_bench;
 mod cmd_check;
 mod cmd_compare;
 mod cmd_merge;
 mod cmd_render;
 mod cmd_run;
 mod cmd_sweep;
+mod estimate;
 mod failure;
 mod io;
 mod load;
@@ -155,7 +157,11 @@ enum Cmd {
         golden: GoldenArgs,
         #[command(flatten)]
         trace: trace_args::TraceArgs,
+        #[command(flatten)]
+        speed: simulate::SpeedArgs,
     },
+    /// The simulator's own speed per shipped scene and model (docs/PERFORMANCE.md).
+    Bench(cmd_bench::BenchArgs),
     /// Run every point of a sweep file (configs/sweeps/*.ron) into DIR/points/ID/, then
     /// write results.csv, results.json, pareto.csv, plots and report.md (docs/EXPLORATION.md).
     /// Resumes a folder made by the same sweep file; exit code 5 when some points failed.
@@ -237,8 +243,10 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             arch,
             golden,
             trace,
+            speed,
         } => {
             trace_args::install(trace);
+            simulate::install(speed);
             cmd_run::run(&scene, &out, no_truth, &arch, &golden)
         }
         Cmd::Sweep {
@@ -257,5 +265,6 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             shard,
         }),
         Cmd::Merge { dirs, out } => cmd_merge::merge(&dirs, &out),
+        Cmd::Bench(a) => cmd_bench::bench(&a),
     }
 }

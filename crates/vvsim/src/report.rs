@@ -36,6 +36,9 @@ pub(crate) struct RunReport {
     pub(crate) bit_exact_vs_functional: bool,
     /// Work of the untimed models.
     pub(crate) models: Models,
+    /// The frame's cycles estimated from the bit-true model's work and the peak rates alone
+    /// (`estimate.rs`), with its error against the cycle model.
+    pub(crate) estimate: crate::estimate::BoundEstimate,
     pub(crate) host: Host,
 }
 
@@ -60,10 +63,16 @@ pub(crate) struct ErrorReport {
 pub(crate) struct Host {
     /// Wall-clock seconds of the whole run.
     pub(crate) wall_s: f64,
+    /// CPU seconds of the thread that ran the cycle model (its setup included).
     pub(crate) cycle_s: f64,
+    /// CPU seconds of the thread that ran the bit-true functional model.
     pub(crate) fixed_s: f64,
+    /// CPU seconds of the thread that ran the float golden model.
     pub(crate) float_s: f64,
+    /// Wall-clock seconds of the ground truth (it runs on every core).
     pub(crate) truth_s: Option<f64>,
+    /// The models ran at the same time, each on its own thread (false: one after another).
+    pub(crate) concurrent: bool,
     /// Simulated cycles per host second (cycle model).
     pub(crate) cycles_per_s: f64,
     /// Host time over simulated time at clock_mhz.

@@ -6,10 +6,69 @@ use crate::failure::sim_failure;
 use crate::report::{error_between, ErrorReport, Host, Models, RunReport};
 use crate::Fail;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use vv_pipeline::ArchConfig;
 use vv_scene::{Frame, Scene};
 use vv_truth::TruthConfig;
+
+/// How `vvsim run` schedules its models (`docs/REPORTS.md`, "host").
+#[derive(clap::Args, Clone, Debug, Default)]
+pub(crate) struct SpeedArgs {
+    /// Run the models one after another on one thread. By default, on a machine with more
+    /// than one core, the golden, bit-true and cycle models and the ground truth run at the
+    /// same time, each on its own thread; the results are identical either way.
+    #[arg(long)]
+    pub(crate) sequential: bool,
+}
+
+static SEQUENTIAL: AtomicBool = AtomicBool::new(false);
+
+/// Applies `vvsim run`'s scheduling flags to the points this process simulates.
+pub(crate) fn install(a: SpeedArgs) {
+    SEQUENTIAL.store(a.sequential, Ordering::Relaxed);
+}
+
+/// Whether the models of a point run concurrently: not asked to run sequentially, and more
+/// than one core.
+fn concurrent() -> bool {
+    !SEQUENTIAL.load(Ordering::Relaxed)
+        && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1)
+}
+
+/// CPU seconds the calling thread has used (`CLOCK_THREAD_CPUTIME_ID`): a model's own time,
+/// whatever else shares its core.
+#[cfg(unix)]
+pub(crate) fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec we own and pass by pointer.
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        wall_s()
+    }
+}
+
+/// Without a thread clock: seconds since the first call (wall clock).
+#[cfg(not(unix))]
+pub(crate) fn thread_cpu_s() -> f64 {
+    wall_s()
+}
+
+#[cfg_attr(unix, allow(dead_code))]
+fn wall_s() -> f64 {
+    static T0: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    T0.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// A model thread's result; its panic goes on in the caller.
+fn join<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))
+}
 
 /// The ground truth of a point: not run, run here, or given (a sweep's cache: the truth does
 /// not depend on the architecture).
@@ -58,21 +117,49 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
     let cfg = arch.algorithm;
     let (w, h) = (scene.camera.width, scene.camera.height);
     let start = Instant::now();
-    let t0 = Instant::now();
-    let mut reg = vv_fixed::DatapathRegistry::new();
-    let setup = vv_pipeline::functional::Setup::new(scene, arch, &mut reg)?;
-    let cycle = crate::trace_args::run_cycle(&setup, sim_failure)?;
-    let cycle_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let fixed = vv_pipeline::render(scene, arch)?;
-    let fixed_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let float = vv_ref::render(scene, &cfg);
-    let float_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let computed =
-        matches!(p.truth, Truth::Compute).then(|| vv_truth::render(scene, &TruthConfig::default()));
-    let computed_s = t0.elapsed().as_secs_f64();
+    let truth_here = matches!(p.truth, Truth::Compute);
+    // Each model's time is its own thread's CPU time, so the ratios between models stay
+    // meaningful when they share cores; the ground truth (rayon, every core) is timed by the
+    // wall clock.
+    let cycle_model = || {
+        let t0 = thread_cpu_s();
+        let mut reg = vv_fixed::DatapathRegistry::new();
+        let r = vv_pipeline::functional::Setup::new(scene, arch, &mut reg)
+            .map_err(Fail::from)
+            .and_then(|setup| crate::trace_args::run_cycle(&setup, sim_failure));
+        (r, thread_cpu_s() - t0)
+    };
+    let fixed_model = || {
+        let t0 = thread_cpu_s();
+        let r = vv_pipeline::render(scene, arch);
+        (r, thread_cpu_s() - t0)
+    };
+    let float_model = || {
+        let t0 = thread_cpu_s();
+        let r = vv_ref::render(scene, &cfg);
+        (r, thread_cpu_s() - t0)
+    };
+    let truth_model = || {
+        let t0 = Instant::now();
+        let r = truth_here.then(|| vv_truth::render(scene, &TruthConfig::default()));
+        (r, t0.elapsed().as_secs_f64())
+    };
+    let concurrent = concurrent();
+    let ((cycle, cycle_s), (fixed, fixed_s), (float, float_s), (computed, computed_s)) =
+        if concurrent {
+            std::thread::scope(|s| {
+                let fx = s.spawn(fixed_model);
+                let fl = s.spawn(float_model);
+                let tr = s.spawn(truth_model);
+                // The cycle model stays on this thread (its trace writers and progress bar).
+                let cy = cycle_model();
+                (cy, join(fx), join(fl), join(tr))
+            })
+        } else {
+            (cycle_model(), fixed_model(), float_model(), truth_model())
+        };
+    let cycle = cycle?;
+    let fixed = fixed?;
     let (truth, truth_s): (Option<&vv_truth::Render>, Option<f64>) = match p.truth {
         Truth::None => (None, None),
         Truth::Compute => (computed.as_ref(), Some(computed_s)),
@@ -120,6 +207,13 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
             cycle_vs_float: error_between(&float.image, &cycle.image),
         },
         bit_exact_vs_functional: cycle.image == fixed.image,
+        estimate: crate::estimate::bound(
+            &fixed.counters,
+            arch,
+            w as u64 * h as u64,
+            scene.objects.len() as u64,
+        )
+        .against(cycle.cycles),
         models: Models {
             float: float.counters.clone(),
             fixed: fixed.counters.clone(),
@@ -132,6 +226,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
             fixed_s,
             float_s,
             truth_s,
+            concurrent,
             cycles_per_s: cycle.cycles as f64 / cycle_s.max(1e-9),
             slowdown: cycle_s / simulated_s.max(1e-12),
         },
