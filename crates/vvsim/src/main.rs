@@ -3,6 +3,7 @@
 //! is the run report. Every failure ends the process with one line on stderr and an exit code
 //! (`failure.rs`): 2 bad input, 3 the simulated hardware deadlocked, 4 a model bug.
 
+mod cmd_bench;
 mod cmd_check;
 mod cmd_compare;
 mod cmd_merge;
@@ -10,6 +11,7 @@ mod cmd_render;
 mod cmd_replay;
 mod cmd_run;
 mod cmd_sweep;
+mod estimate;
 mod failure;
 mod html;
 mod io;
@@ -158,6 +160,8 @@ enum Cmd {
         golden: GoldenArgs,
         #[command(flatten)]
         trace: trace_args::TraceArgs,
+        #[command(flatten)]
+        speed: simulate::SpeedArgs,
     },
     /// Replay a captured trace (`vvsim run --capture LINK --trace-out FILE`): the units
     /// downstream of its link, driven by the recorded items alone, into OUT/image.png and
@@ -176,6 +180,8 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = cmd_replay::InjectArg::Recorded)]
         inject: cmd_replay::InjectArg,
     },
+    /// The simulator's own speed per shipped scene and model (docs/PERFORMANCE.md).
+    Bench(cmd_bench::BenchArgs),
     /// Run every point of a sweep file (configs/sweeps/*.ron) into DIR/points/ID/, then
     /// write results.csv, results.json, pareto.csv, plots and report.md (docs/EXPLORATION.md).
     /// Resumes a folder made by the same sweep file; exit code 5 when some points failed.
@@ -257,6 +263,7 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             arch,
             golden,
             mut trace,
+            speed,
         } => {
             trace.inputs = Box::new(trace_args::RunInputs {
                 scene: scene.scene.clone(),
@@ -264,6 +271,7 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
                 overrides: arch.set.clone(),
             });
             trace_args::install(trace);
+            simulate::install(speed);
             cmd_run::run(&scene, &out, no_truth, &arch, &golden)
         }
         Cmd::Replay {
@@ -288,5 +296,6 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             shard,
         }),
         Cmd::Merge { dirs, out } => cmd_merge::merge(&dirs, &out),
+        Cmd::Bench(a) => cmd_bench::bench(&a),
     }
 }
