@@ -154,7 +154,7 @@ fn unbase64(s: &str) -> Result<Vec<u8>, String> {
         } as u32)
     };
     let b = s.as_bytes();
-    if b.len() % 4 != 0 {
+    if !b.len().is_multiple_of(4) {
         return Err("base64 length".into());
     }
     let mut out = Vec::new();

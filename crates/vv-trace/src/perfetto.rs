@@ -108,7 +108,7 @@ impl<W: Write, M> PerfettoWriter<W, M> {
     fn flow_point(&mut self, now: u64, item: &M) {
         if let Some(f) = self.flows.as_mut() {
             if let Some(k) = (f.key)(item) {
-                if mix(k) % f.every == 0 && self.window.contains(now) {
+                if mix(k).is_multiple_of(f.every) && self.window.contains(now) {
                     f.pending.push((k, now));
                 }
             }
