@@ -66,6 +66,9 @@ pub struct DatapathConfig {
     /// Mantissas of the perturbation unit: max(q,0)³ and fᵢ·w⁴ as m·2^e, m ∈ [½, 1).
     #[serde(with = "QFormatUnchecked")]
     pub pert: QFormat,
+    /// The final decision of a pixel ray (its finest depth cell) takes the nominal range of
+    /// the coefficient words instead of the range widened by the error register.
+    pub nominal_final: bool,
     /// Eye depth d (eq. 4), its numerator and denominator, and the segment length ΔZ.
     #[serde(with = "QFormatUnchecked")]
     pub depth: QFormat,

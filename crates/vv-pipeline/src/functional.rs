@@ -305,6 +305,7 @@ impl<'a> Setup<'a> {
         &self,
         e: &Entry,
         w4: (f64, f64),
+        widen: bool,
         sink: &mut S,
         n: &mut Counters,
     ) -> Class {
@@ -326,7 +327,7 @@ impl<'a> Setup<'a> {
             };
         }
         let k = o.amplitudes.len();
-        let (lo, hi) = ev::free_form_range(&e.q, &factors[..k], &self.u, sink);
+        let (lo, hi) = ev::free_form_range_widened(&e.q, &factors[..k], widen, &self.u, sink);
         ev::classify(lo, hi)
     }
 
@@ -355,13 +356,18 @@ impl<'a> Setup<'a> {
         };
         let mut crossing = false;
         let culling = self.arch.cycle.skips.bound_test_culling;
+        // The final decision (a pixel ray's finest depth cell: nothing is subdivided after
+        // it, so no surface can be lost below it) takes the nominal range, the others the
+        // range widened by the error register (docs/FIXED_POINT.md, "The final decision").
+        let widen =
+            !(self.arch.datapath.nominal_final && node.size == 1 && node.z1 - node.z0 == 1);
         let mut live = 0;
         node.objs.retain_mut(|e| {
             if e.inside {
                 live += 1;
                 return true;
             }
-            let class = self.classify(e, w4, sink, n);
+            let class = self.classify(e, w4, widen, sink, n);
             if e.outside {
                 // Tested again (the cost of not culling); still outside.
                 return true;

@@ -261,6 +261,7 @@ mod tests {
             far: 40.0,
             width: 320,
             height: 200,
+            fit_depth: false,
         })
         .unwrap()
     }

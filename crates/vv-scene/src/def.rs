@@ -84,6 +84,14 @@ pub struct CameraDef {
     /// Image size in pixels.
     pub width: u32,
     pub height: u32,
+    /// Fit the screen cube's depth axis to where the objects can be (`vv_scene::window`):
+    /// near and far move in to the depth window of the objects. Default true.
+    #[serde(default = "default_true")]
+    pub fit_depth: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

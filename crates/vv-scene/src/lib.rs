@@ -13,6 +13,7 @@ pub mod locate;
 pub mod quadric;
 pub mod texture;
 mod validate;
+pub mod window;
 
 pub use camera::Camera;
 pub use def::*;

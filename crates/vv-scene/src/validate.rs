@@ -489,7 +489,7 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
             },
         })
         .collect();
-    let objects = def
+    let objects: Vec<Object> = def
         .objects
         .iter()
         .enumerate()
@@ -551,6 +551,11 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
             })
         })
         .collect::<Result<_, Invalid>>()?;
+    let camera = if def.camera.fit_depth {
+        crate::window::fit(&def.camera, camera, &objects[..])
+    } else {
+        camera
+    };
     Ok(Scene {
         background: DVec3::from(def.background),
         camera,

@@ -237,6 +237,24 @@ pub fn centre_ray(q: &FxQuadric) -> FxQuadric {
 /// widened by the error bound:
 /// lo = c + Σ min(0, Aₖₖ) − Σ|bₖ| − 2Σ|Aⱼₖ| − err, hi likewise.
 pub fn bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (i128, i128) {
+    bounds_widened(q, true, u, sink)
+}
+
+/// The range of q over the node from its coefficient words alone, *not* widened by the error
+/// register: the best estimate of q's range, off from the true one by the real rounding error
+/// (not by its worst-case bound). The subdivision's final decision at the finest depth cell
+/// of a pixel ray uses it (`Setup::test`), see [`bounds_widened`].
+pub fn nominal_bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (i128, i128) {
+    bounds_widened(q, false, u, sink)
+}
+
+/// [`bounds`] (`widen`) or [`nominal_bounds`] (not).
+pub fn bounds_widened<S: EventSink>(
+    q: &FxQuadric,
+    widen: bool,
+    u: &Units,
+    sink: &mut S,
+) -> (i128, i128) {
     let f = u.bounds.fmt;
     let cf = u.coeff.fmt;
     let a = &q.a;
@@ -247,7 +265,9 @@ pub fn bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (i128, i1
     for v in [a[3], a[4], a[5]] {
         spread += 2 * v.abs();
     }
-    spread += q.err as i128;
+    if widen {
+        spread += q.err as i128;
+    }
     let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
     let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
     let lo = q.c + neg - spread;
@@ -391,11 +411,23 @@ pub fn free_form_range<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
-    let (mut lo, mut hi) = bounds(&q[0], u, sink);
+    free_form_range_widened(q, factors, true, u, sink)
+}
+
+/// [`free_form_range`] with every quadric's range widened by its error register (`widen`,
+/// conservative) or not (the nominal range of the final decision, see [`nominal_bounds`]).
+pub fn free_form_range_widened<S: EventSink>(
+    q: &[FxQuadric],
+    factors: &[(f64, f64)],
+    widen: bool,
+    u: &Units,
+    sink: &mut S,
+) -> (i128, i128) {
+    let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
     let k0 = q[0].exp;
     let f = u.freeform.fmt;
     for (i, &(flo, fhi)) in factors.iter().enumerate() {
-        let (l, h) = bounds(&q[i + 1], u, sink);
+        let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
         let k = q[i + 1].exp;
         // amp ≥ 0: lo += flo·R(l), hi += fhi·R(h); amp < 0: lo += flo·R(h), hi += fhi·R(l).
         let (tl, th) = if flo >= 0.0 {
