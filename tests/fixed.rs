@@ -28,15 +28,16 @@ fn fixed(s: &Scene, arch: &ArchConfig) -> vv_pipeline::Render {
 /// only a change that costs 25 dB. Raise a floor when the datapath improves; lower one only
 /// with the reason in the commit message.
 const BASELINE_40: [(&str, f64, u8); 8] = [
-    // (scene, min PSNR dB, max level difference)   measured: PSNR, max
-    ("sphere", 78.5, 1),             // 78.92 dB, 1
-    ("quadrics", 72.0, 1),           // 72.64 dB, 1
-    ("freeform", 49.3, 1),           // 49.74 dB, 1
-    ("cloud", 53.8, 1),              // 54.26 dB, 1
-    ("figure4", 66.5, 1),            // 66.95 dB, 1
-    ("figure4-untextured", 71.3, 1), // 71.72 dB, 1
-    ("fog", 65.8, 2),                // 66.19 dB, 2
-    ("offscreen", 53.6, 3),          // 54.06 dB, 3
+    // (scene, min PSNR dB, max level difference)   measured: PSNR, max (nominal final
+    // decision and depth window, issue 9 items 3 and 4)
+    ("sphere", 74.0, 1),             // 74.53 dB, 1
+    ("quadrics", 75.0, 1),           // 75.40 dB, 1
+    ("freeform", 49.3, 1),           // 49.76 dB, 1
+    ("cloud", 53.8, 1),              // 54.22 dB, 1
+    ("figure4", 67.9, 1),            // 68.32 dB, 1
+    ("figure4-untextured", 73.0, 1), // 73.48 dB, 1
+    ("fog", 66.2, 1),                // 66.68 dB, 1
+    ("offscreen", 53.6, 1),          // 54.09 dB, 1
 ];
 
 #[test]
@@ -308,7 +309,7 @@ fn render_fixed_and_run_write_reports() {
 
     let narrow = root().join("configs/arch/narrow.ron");
     let rd = d.join("run");
-    let o = vvsim(&[
+    let args = [
         "run",
         "--no-truth",
         "--arch",
@@ -319,7 +320,19 @@ fn render_fixed_and_run_write_reports() {
         "24",
         "--height",
         "24",
-    ]);
+    ];
+    // The narrow word overflows on Figure 4: refused up front, naming the datapath and the
+    // bits it lacks, and nothing is written ...
+    let o = vvsim(&args);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("refused: datapath `bounds` overflows") && e.contains("--allow-overflow"),
+        "{e}"
+    );
+    assert!(!rd.join("report.json").exists());
+    // ... unless the user asks to see the overflowed image.
+    let o = vvsim(&[&args[..], &["--allow-overflow"]].concat());
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     for f in [
         "float.png",

@@ -18,6 +18,7 @@ pub mod cull;
 pub mod datapath;
 pub mod functional;
 pub mod overrides;
+pub mod stability;
 pub mod timing;
 
 pub use arch::{ArchConfig, DatapathConfig, BASELINE_RON, NARROW_RON};

@@ -16,14 +16,15 @@
 //! surface. At 12 depth bits, near 1, far 10, at eye depth 4 (L ≈ 0.0035) that is max Q down
 //! to ≈ −0.1 for this 0.01-thick disc; 20 depth bits (L/256) shrink it 65 536-fold.
 //!
-//! Measured at 40×40: the golden model has 42 false hits, the worst at 0.95 of the bound.
-//! The fixed-point model at the baseline (32-bit coefficients) has 346, the worst at 5.75 of
-//! the bound (≈ 2.4 half cells). A 40-bit coefficient word brings it back inside the golden
-//! bound (44 false hits, 0.98), so the excess is the 32-bit word's; likely (not isolated
-//! further) its error register, grown through the renormalising shifts of ~18 levels,
-//! widening the finest cells' bounds beyond |A|. The fix belongs to the
-//! fixed model's last-level decision (issue 9, item 3); until then the test holds the
-//! baseline to its measured depth (+10 %).
+//! Measured at 40×40 (the camera's depth window off, `fit_depth: false`, so that the depth
+//! cells are those of near 1, far 10): the golden model has 42 false hits, the worst at 0.95
+//! of the bound. The fixed-point model at the baseline (32-bit coefficients) had 346, the
+//! worst at 5.75 of the bound, while its error register (a worst-case bound set by the root's
+//! coefficient ulp, ~5·10⁻³ in q where the true rounding error is ~5·10⁻⁵) widened the finest
+//! cells' ranges; since the final decision takes the nominal range (`nominal_final`,
+//! docs/FIXED_POINT.md) it has 53, the worst at 1.06 of the bound, within the derived bound
+//! (+10 %) like the golden model and the 40-bit word (42, 0.95). With the depth window on, the
+//! finest cells of this scene are ~80× shorter and no ray has a false hit.
 //!
 //! The test renders the 0.01-thick disc of `tests/stress.rs` with the golden model and the
 //! fixed-point model (baseline), and checks every false-hit pixel against the bound (with
@@ -39,7 +40,7 @@ const BG: [f64; 3] = [0.0, 0.0, 1.0];
 
 fn disc(size: u32) -> Scene {
     let src = format!(
-        "(camera: (eye: [0.0, 0.0, 4.0], target: [0.0, 0.0, 0.0], fov_deg: 45.0, near: 1.0, far: 10.0, width: {size}, height: {size}),\
+        "(camera: (eye: [0.0, 0.0, 4.0], target: [0.0, 0.0, 0.0], fov_deg: 45.0, near: 1.0, far: 10.0, width: {size}, height: {size}, fit_depth: false),\
          background: {BG:?}, lights: [Directional(direction: [-0.5, -0.7, -1.0], color: [1.0, 1.0, 1.0])],\
          objects: [(name: \"disc\", shape: Ellipsoid(radii: [1.3, 0.005, 1.3]), transform: (rotate_deg: [60.0, 0.0, 15.0]),\
          material: Opaque(color: [0.9, 0.8, 0.2]))])"
@@ -108,10 +109,10 @@ fn thin_disc_false_hits_stay_within_half_a_depth_cell() {
             }
         }
     }
-    // Allowed depth of a false hit, in units of the bound: the derived bound (+10 %) for the
-    // golden model and for a 40-bit coefficient word; for the baseline's 32-bit word the
-    // measured 5.75 (+10 %; √6.3 ≈ 2.5 half cells deep), see the module comment.
-    let allowed = [1.1, 6.3, 1.1];
+    // Allowed depth of a false hit, in units of the bound: the derived bound (+10 %) for
+    // every model (the baseline measured 5.75 before its final decision took the nominal
+    // range, see the module comment).
+    let allowed = [1.1, 1.1, 1.1];
     let names = [
         "golden",
         "fixed baseline (coeff 32 bits)",

@@ -19,6 +19,7 @@ pub(crate) fn run(
     args: &SceneArgs,
     out: &Path,
     no_truth: bool,
+    allow_overflow: bool,
     arch_args: &ArchArgs,
     g: &GoldenArgs,
 ) -> Result<(), Fail> {
@@ -26,6 +27,20 @@ pub(crate) fn run(
     let scene = load_scene(args)?;
     let cfg = golden_config(arch.algorithm, g)?;
     let arch = fixed_arch(&arch, cfg)?;
+    // Up front: a datapath that overflows on this scene and camera refuses the run (exit 2)
+    // unless the user asked to see the overflowed image (vv_pipeline::stability).
+    let base = args
+        .scene
+        .as_ref()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_default();
+    let findings = overflow_findings(&scene, &base, &arch)?;
+    for f in &findings {
+        eprintln!("warning: {f}");
+    }
+    if let (Some(f), false) = (findings.first(), allow_overflow) {
+        return Err(fail(format!("refused: {f}")));
+    }
     // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
     let files = input_files(args, arch_args, &scene);
     let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
@@ -134,4 +149,20 @@ pub(crate) fn run(
     println!("wrote        {}", out.display());
     // Written and reported first, so the difference can be looked at (image.png vs fixed.png).
     check_bit_exact(&sim.image, &sim.fixed)
+}
+
+/// The up-front overflow check: the bit-true model on `scene` at the probe size
+/// (`vv_pipeline::stability`).
+pub(crate) fn overflow_findings(
+    scene: &vv_scene::Scene,
+    base: &Path,
+    arch: &vv_pipeline::ArchConfig,
+) -> Result<Vec<vv_pipeline::stability::Finding>, Fail> {
+    let mut def = scene.def.clone();
+    let (w, h) = vv_pipeline::stability::probe_size(scene.camera.width, scene.camera.height);
+    def.camera.width = w;
+    def.camera.height = h;
+    let small = vv_scene::Scene::from_def(def, base)
+        .map_err(|e| fail(format!("the overflow probe's scene: {}", e.msg)))?;
+    Ok(vv_pipeline::stability::probe(&small, arch)?)
 }

@@ -149,6 +149,11 @@ enum Cmd {
         /// Skip the (slow) ground truth.
         #[arg(long)]
         no_truth: bool,
+        /// Render even when a datapath overflows on this scene and camera (the up-front
+        /// check, docs/FIXED_POINT.md "Stability over cameras"); without it such a run is
+        /// refused with exit code 2.
+        #[arg(long)]
+        allow_overflow: bool,
         #[command(flatten)]
         arch: ArchArgs,
         #[command(flatten)]
@@ -234,12 +239,13 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             scene,
             out,
             no_truth,
+            allow_overflow,
             arch,
             golden,
             trace,
         } => {
             trace_args::install(trace);
-            cmd_run::run(&scene, &out, no_truth, &arch, &golden)
+            cmd_run::run(&scene, &out, no_truth, allow_overflow, &arch, &golden)
         }
         Cmd::Sweep {
             file,
