@@ -39,13 +39,18 @@ fn main() {
                 .iter()
                 .map(|m| {
                     let l = LocalQuadric::from_screen(m, c, h);
-                    if node.size == 1 { l.centre_ray() } else { l }
+                    if node.size == 1 {
+                        l.centre_ray()
+                    } else {
+                        l
+                    }
                 })
                 .collect();
             let (flo, fhi) = fq[0].bounds();
             let q = &e.q[0];
             let s = cf.resolution() * 2f64.powi(-q.exp);
-            let (lo, hi) = vv_pipeline::datapath::evaluator::bounds(q, &setup.u, &mut vv_fixed::NoCount);
+            let (lo, hi) =
+                vv_pipeline::datapath::evaluator::bounds(q, &setup.u, &mut vv_fixed::NoCount);
             println!(
                 "size {:3} z [{:5},{:5}) obj {} fixed [{:+.6e}, {:+.6e}] err {:.3e} ({} ulps, exp {}) float [{:+.6e}, {:+.6e}]",
                 node.size, node.z0, node.z1, e.id, lo as f64 * s, hi as f64 * s, q.err as f64 * s, q.err, q.exp, flo, fhi
@@ -57,7 +62,15 @@ fn main() {
         };
         let mut kids = Vec::new();
         let mut leaves = Vec::new();
-        setup.expand(node, crossing, |x0, y0, s| px >= x0 && px < x0 + s && py >= y0 && py < y0 + s, &mut reg, &mut n, &mut kids, &mut leaves);
+        setup.expand(
+            node,
+            crossing,
+            |x0, y0, s| px >= x0 && px < x0 + s && py >= y0 && py < y0 + s,
+            &mut reg,
+            &mut n,
+            &mut kids,
+            &mut leaves,
+        );
         let mut stop = false;
         for l in &leaves {
             println!("LEAF {l:?}");

@@ -359,8 +359,7 @@ impl<'a> Setup<'a> {
         // The final decision (a pixel ray's finest depth cell: nothing is subdivided after
         // it, so no surface can be lost below it) takes the nominal range, the others the
         // range widened by the error register (docs/FIXED_POINT.md, "The final decision").
-        let widen =
-            !(self.arch.datapath.nominal_final && node.size == 1 && node.z1 - node.z0 == 1);
+        let widen = !(self.arch.datapath.nominal_final && node.size == 1 && node.z1 - node.z0 == 1);
         let mut live = 0;
         node.objs.retain_mut(|e| {
             if e.inside {

@@ -93,8 +93,16 @@ fn window(cam: &Camera, quadrics: &[&Quadric]) -> Option<(f64, f64)> {
     let (n, f) = (cam.depth_of_sz(sz0), cam.depth_of_sz(sz1));
     // Slab edges map back through eq. (4) with a rounding or two: step outward a little.
     Some((
-        if first == 0 { cam.near } else { n * (1.0 - 1e-9) },
-        if last == SLABS - 1 { cam.far } else { f * (1.0 + 1e-9) },
+        if first == 0 {
+            cam.near
+        } else {
+            n * (1.0 - 1e-9)
+        },
+        if last == SLABS - 1 {
+            cam.far
+        } else {
+            f * (1.0 + 1e-9)
+        },
     ))
 }
 
