@@ -69,6 +69,16 @@ pub struct DatapathConfig {
     /// The final decision of a pixel ray (its finest depth cell) takes the nominal range of
     /// the coefficient words instead of the range widened by the error register.
     pub nominal_final: bool,
+    /// The interval adders lo/hi of each quadric (rounded outward into this word).
+    #[serde(with = "QFormatUnchecked")]
+    pub bounds: QFormat,
+    /// Perturbation terms aligned into the base quadric's scale and their sums with its
+    /// range (rounded outward).
+    #[serde(with = "QFormatUnchecked")]
+    pub pert_align: QFormat,
+    /// F at a node centre (the leaf's inside weighting; rounded in the word's mode).
+    #[serde(with = "QFormatUnchecked")]
+    pub freeform: QFormat,
     /// Eye depth d (eq. 4), its numerator and denominator, and the segment length ΔZ.
     #[serde(with = "QFormatUnchecked")]
     pub depth: QFormat,
@@ -155,9 +165,12 @@ impl ArchConfig {
                 msg,
             })
         };
-        let formats: [(&str, &QFormat); 13] = [
+        let formats: [(&str, &QFormat); 16] = [
             ("coeff", &d.coeff),
             ("pert", &d.pert),
+            ("bounds", &d.bounds),
+            ("pert_align", &d.pert_align),
+            ("freeform", &d.freeform),
             ("depth", &d.depth),
             ("recip", &d.recip),
             ("sigma", &d.sigma),
@@ -213,15 +226,65 @@ impl ArchConfig {
             );
         }
         let p = &d.pert;
-        if !(4..=30).contains(&p.frac_bits) || p.int_bits() < 0 {
+        if !(4..=30).contains(&p.frac_bits) {
             return fail(
                 &["datapath", "pert", "frac_bits"],
                 format!(
-                    "perturbation mantissas in [1/2, 1) need 4..=30 fraction bits and no negative integer bits (got frac_bits {}, {} integer bits)",
-                    p.frac_bits,
-                    p.int_bits()
+                    "perturbation mantissas in [1/2, 1) need 4..=30 fraction bits (got {})",
+                    p.frac_bits
                 ),
             );
+        }
+        if p.int_bits() != 0 {
+            return fail(
+                &["datapath", "pert", "total_bits"],
+                format!(
+                    "a mantissa in [1/2, 1) has no integer bit: total_bits must equal frac_bits ({})",
+                    p.frac_bits
+                ),
+            );
+        }
+        if p.signed {
+            return fail(
+                &["datapath", "pert", "signed"],
+                "mantissas are magnitudes (the sign of fᵢ is handled apart): signed must be false"
+                    .into(),
+            );
+        }
+        if p.rounding != Rounding::Truncate {
+            return fail(
+                &["datapath", "pert", "rounding"],
+                "the mantissa unit rounds outward for the bound it computes (down for the centre value), whatever the mode: rounding must be Truncate".into(),
+            );
+        }
+        if p.overflow != Overflow::Saturate {
+            return fail(
+                &["datapath", "pert", "overflow"],
+                "a mantissa is renormalised into [1/2, 1) and cannot overflow: overflow must be Saturate".into(),
+            );
+        }
+        for (name, f) in [
+            ("bounds", &d.bounds),
+            ("pert_align", &d.pert_align),
+            ("freeform", &d.freeform),
+        ] {
+            if !f.signed {
+                return fail(&["datapath", name, "signed"], format!("{name} is signed"));
+            }
+            if f.int_bits() < 1 {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!("{name} needs at least 1 integer bit (has {})", f.int_bits()),
+                );
+            }
+        }
+        for (name, f) in [("bounds", &d.bounds), ("pert_align", &d.pert_align)] {
+            if f.rounding != Rounding::Truncate {
+                return fail(
+                    &["datapath", name, "rounding"],
+                    format!("{name} rounds outward (lo down, hi up) to keep the test conservative, whatever the mode: rounding must be Truncate"),
+                );
+            }
         }
         for (name, f) in [("depth", &d.depth), ("exp_arg", &d.exp_arg)] {
             if !f.signed {

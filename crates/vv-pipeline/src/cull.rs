@@ -332,7 +332,9 @@ mod tests {
             .map(|(_, o)| o.name.as_str())
             .collect();
         eprintln!("culled but kept by the root test: {kept_by_root:?}");
-        for n in ["left flank", "right flank", "overhead"] {
+        // ("overhead" was a third before the screen cube's depth axis was fitted to the
+        // objects, vv_scene::window: the tighter root now drops it itself.)
+        for n in ["left flank", "right flank"] {
             assert!(kept_by_root.contains(&n), "{n}: {kept_by_root:?}");
         }
     }
@@ -441,7 +443,7 @@ mod tests {
             .prop_map(|(e, t, u, fov, near, ratio, (w, h))| {
                 format!(
                     "(eye: [{}, {}, {}], target: [{}, {}, {}], up: [{}, {}, {}], \
-                     fov_deg: {fov}, near: {near}, far: {}, width: {w}, height: {h})",
+                     fov_deg: {fov}, near: {near}, far: {}, width: {w}, height: {h}, fit_depth: false)",
                     e[0],
                     e[1],
                     e[2],

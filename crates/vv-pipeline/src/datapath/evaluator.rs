@@ -272,10 +272,67 @@ pub fn bounds_widened<S: EventSink>(
     let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
     let lo = q.c + neg - spread;
     let hi = q.c + pos + spread;
-    // The adder tree is exact; only the final range check of the bounds word can fail.
-    let lo = counted(&u.bounds, arith::requantise(lo, &cf, &f), sink);
-    let hi = counted(&u.bounds, arith::requantise(hi, &cf, &f), sink);
+    // The adder tree is exact (docs/FIXED_POINT.md, "Widths that are exact"); the result is
+    // rounded outward into the bounds word (lo down, hi up), with its overflow mode.
+    let lo = counted(&u.bounds, directed(lo, &cf, &f, false), sink);
+    let hi = counted(&u.bounds, directed(hi, &cf, &f, true), sink);
     (lo, hi)
+}
+
+/// `v` (a raw word of format `vf`) rounded into `out` toward −∞ (`up` false) or +∞, with
+/// `out`'s overflow mode. Outward rounding keeps an interval conservative whatever the
+/// formats; the format's `rounding` field is required to be `Truncate` (= toward −∞) for
+/// the words that use this (`arch.rs`).
+pub fn directed(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status) {
+    let d = vf.frac_bits as i32 - out.frac_bits as i32;
+    if d <= 0 {
+        // A finer output: an exact left shift (clamped far beyond any word, so it overflows).
+        let n = (-d) as u32;
+        let w = if v == 0 {
+            0
+        } else if bitlen(v) + n >= 126 {
+            v.signum() << 125
+        } else {
+            v << n
+        };
+        return fit(w, out);
+    }
+    let d = d.min(120) as u32;
+    let m = (1i128 << d) - 1;
+    let inexact = v & m != 0;
+    let w = if up { v + m } else { v } >> d;
+    let (r, st) = fit(w, out);
+    (
+        r,
+        Status {
+            overflow: st.overflow,
+            inexact: st.inexact || inexact,
+        },
+    )
+}
+
+/// A raw value at `out`'s binary point, put into `out`'s range by its overflow mode.
+fn fit(v: i128, out: &QFormat) -> (i128, Status) {
+    if out.contains_raw(v) {
+        return (v, Status::default());
+    }
+    let st = Status {
+        overflow: true,
+        inexact: false,
+    };
+    match out.overflow {
+        vv_fixed::Overflow::Saturate => (if v < 0 { out.min_raw() } else { out.max_raw() }, st),
+        vv_fixed::Overflow::Wrap => {
+            let t = out.total_bits as u32;
+            let m = v & ((1i128 << t) - 1);
+            let r = if out.signed && m >= 1i128 << (t - 1) {
+                m - (1i128 << t)
+            } else {
+                m
+            };
+            (r, st)
+        }
+    }
 }
 
 /// Sign test on a range.
@@ -321,10 +378,13 @@ fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
 }
 
 /// One perturbation term `factor · max(x, 0)³` bounded in direction `up` (upper bound if true),
-/// where x is a raw bounds word of the perturbation's quadric at exponent `k`, returned as a
-/// raw bounds word at the base quadric's exponent `k0`. `factor` = fᵢ·w⁴ (one end of its range).
+/// where x is a raw word with `x_frac` fraction bits of the perturbation's quadric at exponent
+/// `k`, returned as a raw `pert_align` word at the base quadric's exponent `k0`. `factor` =
+/// fᵢ·w⁴ (one end of its range).
+#[allow(clippy::too_many_arguments)]
 pub fn perturbation_term<S: EventSink>(
     x: i128,
+    x_frac: i32,
     k: i32,
     factor: f64,
     up: bool,
@@ -338,7 +398,8 @@ pub fn perturbation_term<S: EventSink>(
     let neg = factor < 0.0;
     // Round the magnitude up when the signed result is to be rounded up and positive, etc.
     let mag_up = up != neg;
-    let fmax = u.bounds.fmt.max_raw();
+    let out = u.pert_align.fmt;
+    let fmax = out.max_raw();
     let finish = |m: i128| if neg { -m } else { m };
     if factor.is_infinite() {
         // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
@@ -371,19 +432,31 @@ pub fn perturbation_term<S: EventSink>(
         },
         sink,
     );
-    let frac = u.coeff.fmt.frac_bits as i32;
-    let e = 3 * p as i32 + fe + 3 * sh - 2 * frac - 3 * k + k0;
+    // term = pm·2^(3p + fe + 3sh − 3·x_frac − 3k) in real units; as a raw word at the
+    // output's binary point and q₀'s exponent k0 it is pm·2^e:
+    let e = 3 * p as i32 + fe + 3 * sh - 3 * x_frac + out.frac_bits as i32 - 3 * k + k0;
     let (mag, st) = if pm == 0 {
         (0, Status::default())
     } else if e >= 0 {
-        if bitlen(pm) as i64 + e as i64 > u.bounds.fmt.total_bits as i64 - 1 {
-            (
-                fmax,
-                Status {
-                    overflow: true,
-                    inexact: false,
-                },
-            )
+        if bitlen(pm) as i64 + e as i64 > out.total_bits as i64 - 1 {
+            // Beyond the word: saturated (outward) or wrapped, per its mode.
+            match out.overflow {
+                vv_fixed::Overflow::Saturate => (
+                    fmax,
+                    Status {
+                        overflow: true,
+                        inexact: false,
+                    },
+                ),
+                vv_fixed::Overflow::Wrap if e as u32 >= out.total_bits as u32 => (
+                    0,
+                    Status {
+                        overflow: true,
+                        inexact: false,
+                    },
+                ),
+                vv_fixed::Overflow::Wrap => fit(pm << e, &out),
+            }
         } else {
             (pm << e, Status::default())
         }
@@ -425,26 +498,41 @@ pub fn free_form_range_widened<S: EventSink>(
 ) -> (i128, i128) {
     let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
     let k0 = q[0].exp;
-    let f = u.freeform.fmt;
+    let bf = u.bounds.fmt;
+    let xf = bf.frac_bits as i32;
+    let f = u.pert_align.fmt;
+    // The running sums start in the bounds word and continue in pert_align's.
+    let mut sf = bf;
     for (i, &(flo, fhi)) in factors.iter().enumerate() {
         let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
         let k = q[i + 1].exp;
         // amp ≥ 0: lo += flo·R(l), hi += fhi·R(h); amp < 0: lo += flo·R(h), hi += fhi·R(l).
         let (tl, th) = if flo >= 0.0 {
             (
-                perturbation_term(l, k, flo, false, k0, u, sink),
-                perturbation_term(h, k, fhi, true, k0, u, sink),
+                perturbation_term(l, xf, k, flo, false, k0, u, sink),
+                perturbation_term(h, xf, k, fhi, true, k0, u, sink),
             )
         } else {
             (
-                perturbation_term(h, k, flo, false, k0, u, sink),
-                perturbation_term(l, k, fhi, true, k0, u, sink),
+                perturbation_term(h, xf, k, flo, false, k0, u, sink),
+                perturbation_term(l, xf, k, fhi, true, k0, u, sink),
             )
         };
-        lo = counted(&u.pert_align, arith::add(lo, &f, tl, &f, &f), sink);
-        hi = counted(&u.pert_align, arith::add(hi, &f, th, &f, &f), sink);
+        lo = counted(&u.pert_align, add_directed(lo, &sf, tl, &f, false), sink);
+        hi = counted(&u.pert_align, add_directed(hi, &sf, th, &f, true), sink);
+        sf = f;
     }
     (lo, hi)
+}
+
+/// a (format fa) + b (format `out`) rounded toward −∞ or +∞ into `out`.
+fn add_directed(a: i128, fa: &QFormat, b: i128, out: &QFormat, up: bool) -> (i128, Status) {
+    // Align both at the finer binary point (exact in i128 for these widths), then round once.
+    let fine = fa.frac_bits.max(out.frac_bits);
+    let sa = (fine - fa.frac_bits) as u32;
+    let sb = (fine - out.frac_bits) as u32;
+    let sum = (a << sa.min(60)) + (b << sb.min(60));
+    directed(sum, &QFormat::signed(64, fine), out, up)
 }
 
 /// F at the node's centre (u = 0: every quadric's c), for the inside-weighting of leaf
@@ -457,11 +545,13 @@ pub fn free_form_centre<S: EventSink>(
 ) -> i128 {
     let f = u.freeform.fmt;
     let cf = u.coeff.fmt;
+    let pf = u.pert_align.fmt;
     let mut v = counted(&u.freeform, arith::requantise(q[0].c, &cf, &f), sink);
     for (i, &a) in factors.iter().enumerate() {
         let c = counted(&u.freeform, arith::requantise(q[i + 1].c, &cf, &f), sink);
-        let t = perturbation_term(c, q[i + 1].exp, a, false, q[0].exp, u, sink);
-        v = counted(&u.freeform, arith::add(v, &f, t, &f, &f), sink);
+        let xf = f.frac_bits as i32;
+        let t = perturbation_term(c, xf, q[i + 1].exp, a, false, q[0].exp, u, sink);
+        v = counted(&u.freeform, arith::add(v, &f, t, &pf, &f), sink);
     }
     v
 }

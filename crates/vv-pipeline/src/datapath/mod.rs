@@ -13,7 +13,7 @@ pub mod texture;
 
 use crate::arch::DatapathConfig;
 use vv_fixed::lut::{Exp2, Reciprocal};
-use vv_fixed::{Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
+use vv_fixed::{Datapath, DatapathRegistry, EventSink, FxError, Status};
 
 /// The registered datapaths and function units of one pipeline, built from its config.
 #[derive(Debug, Clone)]
@@ -21,14 +21,14 @@ pub struct Units {
     pub cfg: DatapathConfig,
     /// Child updates and setup quantisation of the local quadrics.
     pub coeff: Datapath,
-    /// The interval adders lo/hi (the coefficient format plus 6 integer bits, saturating).
+    /// The interval adders lo/hi (rounded outward into `datapath.bounds`).
     pub bounds: Datapath,
     /// Mantissa roundings of the perturbation unit.
     pub pert: Datapath,
-    /// The free form's value at a node centre, F = q₀ + Σ fᵢ·w⁴·R(qᵢ) (bounds format).
+    /// The free form's value at a node centre, F = q₀ + Σ fᵢ·w⁴·R(qᵢ) (`datapath.freeform`).
     pub freeform: Datapath,
     /// Alignment of the perturbation terms' bounds into q₀'s scale and their sum with q₀'s
-    /// range (bounds format). It saturates where
+    /// range (`datapath.pert_align`, rounded outward). It saturates where
     /// a loose bound near the root cubes to more than the word holds; saturation is outward
     /// there, so the test stays conservative, but it is counted like any other.
     pub pert_align: Datapath,
@@ -48,19 +48,16 @@ pub struct Units {
 }
 
 impl Units {
-    /// Registers every datapath in `reg` (names as in the arch file, plus `bounds`,
-    /// `freeform`) and builds the LUT units.
+    /// Registers every datapath in `reg` (names as in the arch file) and builds the LUT
+    /// units.
     pub fn new(cfg: &DatapathConfig, reg: &mut DatapathRegistry) -> Result<Units, FxError> {
-        let bounds_fmt = QFormat::signed(cfg.coeff.total_bits + 6, cfg.coeff.frac_bits)
-            .with_rounding(cfg.coeff.rounding)
-            .with_overflow(Overflow::Saturate);
         Ok(Units {
             cfg: *cfg,
             coeff: reg.register("coeff", cfg.coeff)?,
-            bounds: reg.register("bounds", bounds_fmt)?,
+            bounds: reg.register("bounds", cfg.bounds)?,
             pert: reg.register("pert", cfg.pert)?,
-            freeform: reg.register("freeform", bounds_fmt)?,
-            pert_align: reg.register("pert_align", bounds_fmt)?,
+            freeform: reg.register("freeform", cfg.freeform)?,
+            pert_align: reg.register("pert_align", cfg.pert_align)?,
             depth: reg.register("depth", cfg.depth)?,
             recip: reg.register("recip", cfg.recip)?,
             sigma: reg.register("sigma", cfg.sigma)?,
