@@ -11,12 +11,22 @@ use vv_pipeline::functional::Setup;
 use vv_pipeline::ArchConfig;
 use vv_scene::Scene;
 
-fn sphere(radius: f64, size: u32) -> Scene {
+/// sphere.ron with another radius; `fit` keeps the camera's depth window
+/// (`camera.fit_depth`), otherwise the screen cube spans the scene's near..far.
+fn sphere_fit(radius: f64, size: u32, fit: bool) -> Scene {
     let path = root().join("configs/scenes/sphere.ron");
     let src = std::fs::read_to_string(&path).unwrap();
     assert!(src.contains("radius: 1.0"));
     let src = src.replace("radius: 1.0", &format!("radius: {radius:?}"));
-    Scene::parse(&src, "sphere", path.parent().unwrap(), Some((size, size))).unwrap()
+    let mut def = vv_scene::parse_def(&src, "sphere").unwrap();
+    def.camera.width = size;
+    def.camera.height = size;
+    def.camera.fit_depth = fit;
+    Scene::from_def(def, path.parent().unwrap()).unwrap()
+}
+
+fn sphere(radius: f64, size: u32) -> Scene {
+    sphere_fit(radius, size, false)
 }
 
 fn ranges(s: &Scene, a: &ArchConfig) -> BTreeMap<String, DatapathReport> {
@@ -42,6 +52,17 @@ fn bigger_objects_need_more_coefficient_bits() {
     assert!(cb.min_abs.unwrap() < cs.min_abs.unwrap());
     // The interval adders grow with it.
     assert!(big["bounds"].max_abs.unwrap() > small["bounds"].max_abs.unwrap());
+    // With the depth window (the default) the screen cube's depth is fitted to each sphere,
+    // and the coefficient word's need no longer depends on its size.
+    let (fs, fb) = (
+        ranges(&sphere_fit(0.25, 64, true), &a),
+        ranges(&sphere_fit(1.3, 64, true), &a),
+    );
+    let (ns, nb) = (
+        fs["coeff"].int_bits_needed.unwrap(),
+        fb["coeff"].int_bits_needed.unwrap(),
+    );
+    assert!((ns - nb).abs() <= 1, "{ns} vs {nb}");
     // Nothing overflowed, so every need is an exact figure within the format.
     for (n, r) in small.iter().chain(&big) {
         assert_eq!(r.counters.overflows, 0, "{n}");
