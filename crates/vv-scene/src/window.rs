@@ -51,7 +51,9 @@ pub fn fit(def: &CameraDef, cam: Camera, objects: &[Object]) -> Camera {
             return cam;
         };
         let (n, f) = (n.max(def.near), f.min(def.far));
-        if !(n < f) || (n <= cam.near * (1.0 + 1e-6) && f >= cam.far * (1.0 - 1e-6)) {
+        if n.partial_cmp(&f) != Some(std::cmp::Ordering::Less)
+            || (n <= cam.near * (1.0 + 1e-6) && f >= cam.far * (1.0 - 1e-6))
+        {
             return cam;
         }
         let mut d = def.clone();
