@@ -154,6 +154,11 @@ enum Cmd {
         /// Skip the (slow) ground truth.
         #[arg(long)]
         no_truth: bool,
+        /// Render even when a datapath overflows on this scene and camera (the up-front
+        /// check, docs/FIXED_POINT.md "Stability over cameras"); without it such a run is
+        /// refused with exit code 2.
+        #[arg(long)]
+        allow_overflow: bool,
         #[command(flatten)]
         arch: ArchArgs,
         #[command(flatten)]
@@ -260,6 +265,7 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             scene,
             out,
             no_truth,
+            allow_overflow,
             arch,
             golden,
             mut trace,
@@ -272,7 +278,7 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             });
             trace_args::install(trace);
             simulate::install(speed);
-            cmd_run::run(&scene, &out, no_truth, &arch, &golden)
+            cmd_run::run(&scene, &out, no_truth, allow_overflow, &arch, &golden)
         }
         Cmd::Replay {
             trace,
