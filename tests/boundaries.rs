@@ -35,8 +35,8 @@ fn transparency_exactly_at_epsilon_is_not_terminated() {
         assert!(eps >= 1);
         let clear = Medium {
             len: 1 << arch.datapath.depth.frac_bits,
-            sigma: 0.0,
-            colour: glam::DVec3::splat(0.5),
+            sigma2: 0,
+            colour: acc::colour([0.5; 3], &setup.u, &mut reg),
         };
         for (t, done) in [(eps + 1, false), (eps, false), (eps - 1, true)] {
             let px = Pixel { t, c: [0; 3] };

@@ -6,7 +6,7 @@ use vv_pipeline::functional::{Leaf, Medium, Node};
 
 /// A leaf item on its way to the accumulator: the leaf, then what the texture unit and the
 /// shader added to it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Work {
     pub leaf: Leaf,
     /// The segment's medium (texture unit); None for hits and for empty media.
@@ -39,7 +39,9 @@ pub fn work_words(w: &Work) -> u32 {
     base + if w.medium.is_some() { 5 } else { 0 } + if w.shaded { 3 } else { 0 }
 }
 
-#[derive(Debug, Clone, PartialEq)]
+/// Everything on a link is raw words (integers of the arch file's formats, indices, flags):
+/// the test below serialises one item of every variant and fails on any float.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub enum Msg {
     /// Setup → subdivision: the root node (objects culled at setup left out) and, under the
     /// dynamic mapping, the tile to walk it for.
@@ -93,5 +95,159 @@ impl Msg {
             // Data moves on the memory's bus (its bytes per cycle); the links carry tags.
             Msg::LineResponse { .. } | Msg::FbRequest { .. } | Msg::FbResponse { .. } => 1,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vv_pipeline::datapath::evaluator::FxQuadric;
+    use vv_pipeline::functional::{Entry, Leaf, Medium, Tested};
+
+    /// One item of every message variant, with every optional part present. The match has
+    /// no wildcard: a new variant does not compile until it is added here.
+    fn every_variant() -> Vec<Msg> {
+        let q = FxQuadric {
+            a: [1, 2, 3, 4, 5, 6],
+            b: [7, 8, 9],
+            c: 10,
+            exp: -3,
+            err: 2,
+        };
+        let node = Box::new(Node {
+            x0: 1,
+            y0: 2,
+            size: 4,
+            z0: 0,
+            z1: 16,
+            objs: vec![Entry {
+                id: 0,
+                inside: false,
+                outside: false,
+                q: vec![q, q],
+            }],
+        });
+        let seg = Leaf::Segment {
+            pixel: 3,
+            x: 1,
+            y: 2,
+            z2a: 4,
+            z2b: 8,
+            media: vec![0, 1],
+        };
+        let hit = Leaf::Hit {
+            pixel: 3,
+            x: 1,
+            y: 2,
+            id: 0,
+            z2: 9,
+        };
+        let mut work = Work::new(seg);
+        work.medium = Some(Medium {
+            len: 5,
+            sigma2: 6,
+            colour: [7, 8, 9],
+        });
+        let mut shaded = Work::new(hit);
+        shaded.colour = [1, 2, 3];
+        shaded.shaded = true;
+        let all = vec![
+            Msg::Root {
+                node: node.clone(),
+                tile: Some(2),
+            },
+            Msg::TileRequest,
+            Msg::NoMoreTiles,
+            Msg::TileStart { tile: 1 },
+            Msg::Test {
+                slot: 1,
+                node: node.clone(),
+            },
+            Msg::Tested {
+                slot: 1,
+                node: node.clone(),
+                result: Tested::Kept { crossing: true },
+            },
+            Msg::Tested {
+                slot: 2,
+                node,
+                result: Tested::Empty,
+            },
+            Msg::Work(work),
+            Msg::Work(shaded),
+            Msg::EndOfFrame,
+            Msg::Done { x: 1, y: 2 },
+            Msg::LineRequest { line: 3 },
+            Msg::LineResponse { line: 3 },
+            Msg::FbRequest {
+                tile: 1,
+                bytes: 64,
+                write: true,
+            },
+            Msg::FbResponse {
+                tile: 1,
+                write: false,
+            },
+        ];
+        for m in &all {
+            match m {
+                Msg::Root { .. }
+                | Msg::TileRequest
+                | Msg::NoMoreTiles
+                | Msg::TileStart { .. }
+                | Msg::Test { .. }
+                | Msg::Tested { .. }
+                | Msg::Work(_)
+                | Msg::EndOfFrame
+                | Msg::Done { .. }
+                | Msg::LineRequest { .. }
+                | Msg::LineResponse { .. }
+                | Msg::FbRequest { .. }
+                | Msg::FbResponse { .. } => {}
+            }
+        }
+        all
+    }
+
+    /// Paths of every float in a serialised value.
+    fn floats(v: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::Number(n) if n.is_f64() => out.push(path.to_string()),
+            serde_json::Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    floats(x, &format!("{path}[{i}]"), out);
+                }
+            }
+            serde_json::Value::Object(m) => {
+                for (k, x) in m {
+                    floats(x, &format!("{path}.{k}"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Links carry raw words, never floats: every field of every message type (walked by
+    /// serialising one item of each variant) is an integer or a flag.
+    #[test]
+    fn no_message_carries_a_float() {
+        let mut found = Vec::new();
+        for m in every_variant() {
+            let v = serde_json::to_value(&m).expect("serialisable");
+            floats(&v, "msg", &mut found);
+        }
+        assert!(found.is_empty(), "float fields on links: {found:?}");
+        // The walk sees floats where there are some.
+        #[derive(serde::Serialize)]
+        struct Bad {
+            sigma: f64,
+        }
+        let mut bad = Vec::new();
+        floats(
+            &serde_json::to_value(Bad { sigma: 1.0 }).unwrap(),
+            "bad",
+            &mut bad,
+        );
+        assert_eq!(bad, ["bad.sigma"]);
     }
 }

@@ -10,7 +10,7 @@
 //!   formats whose overflow / saturation / wrap / rounding events are counted
 //!   cheaply, and whose result ranges are recorded ([`DpRange`]), so a report
 //!   can say where precision ran out and how many bits each word needs.
-//! * [`lut`] — reciprocal, log2 and exp2 function units built from lookup
+//! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
 //! See `docs/FIXED_POINT.md` for semantics and error tables.

@@ -629,3 +629,92 @@ impl FunctionUnit for Exp2 {
         pow2(n) * e + round_ulps(self.output.rounding) * self.output.resolution()
     }
 }
+
+// ---------------------------------------------------------------------------
+
+/// `1/√x` for `x > 0`, for normalising vectors (`v·(1/√(v·v))`).
+///
+/// Range reduction: `x = m · 2^e` with `m in [1, 2)` from the leading-zero count; with
+/// `e = 2h + o` (`o` the exponent's parity bit) the result is `g_o(m) · 2^(−h)`, where
+/// `g_0(m) = 1/√m` and `g_1(m) = 1/√(2m)`, both in `(½, 1]`: two tables of `2^index_bits`
+/// segments (the parity bit is one more address bit), the scaling a shift. `x <= 0` returns
+/// the output's maximum, flagged overflow.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rsqrt {
+    input: QFormat,
+    output: QFormat,
+    even: Table,
+    odd: Table,
+}
+
+impl Rsqrt {
+    pub fn new(cfg: LutConfig, input: QFormat, output: QFormat) -> Result<Self, FxError> {
+        cfg.validate(false)?;
+        check_formats(&input, &output)?;
+        Ok(Rsqrt {
+            input,
+            output,
+            even: Table::build(cfg, |t| 1.0 / (1.0 + t).sqrt()),
+            odd: Table::build(cfg, |t| 1.0 / (2.0 * (1.0 + t)).sqrt()),
+        })
+    }
+
+    pub fn config(&self) -> LutConfig {
+        self.even.cfg
+    }
+
+    /// `(p, h)` of a positive raw word: its leading bit and the halved exponent `h`.
+    #[inline]
+    fn reduce(&self, r: u128) -> (u32, i32, bool) {
+        let p = msb(r);
+        let e = p as i32 - self.input.frac();
+        (p, e.div_euclid(2), e.rem_euclid(2) == 1)
+    }
+}
+
+impl FunctionUnit for Rsqrt {
+    fn input(&self) -> QFormat {
+        self.input
+    }
+    fn output(&self) -> QFormat {
+        self.output
+    }
+
+    #[inline]
+    fn eval_raw(&self, raw: i128) -> (i128, Status) {
+        if raw <= 0 {
+            return (
+                self.output.max_raw(),
+                Status {
+                    overflow: true,
+                    inexact: false,
+                },
+            );
+        }
+        let r = (raw as u128).min(1u128 << 64);
+        let (p, h, odd) = self.reduce(r);
+        let t = if odd { &self.odd } else { &self.even };
+        let (y, s) = t.approx(r - (1u128 << p), p);
+        let fy = (t.fe + s) as i32;
+        // 1/√x = y · 2^(−fy) · 2^(−h)
+        requant_i128(y, fy + h, &self.output)
+    }
+
+    fn reference(&self, x: f64) -> f64 {
+        1.0 / x.sqrt()
+    }
+    fn in_domain(&self, x: f64) -> bool {
+        x > 0.0
+    }
+    fn direction(&self) -> i32 {
+        -1
+    }
+
+    fn error_bound(&self, raw: i128) -> f64 {
+        // g(t) = (1 + t)^(−½): max |g'| = ½, max |g''| = ¾ (at t = 0); g_1 = g/√2 is smaller.
+        let e = table_bound(&self.even.cfg, 0.5, 0.75);
+        let r = raw.unsigned_abs().clamp(1, 1u128 << 64);
+        let (_, h, _) = self.reduce(r);
+        pow2(-h) * e + round_ulps(self.output.rounding) * self.output.resolution()
+    }
+}

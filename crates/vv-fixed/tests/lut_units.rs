@@ -3,7 +3,7 @@
 //! documented edge results, config validation, and no panics.
 
 use proptest::prelude::*;
-use vv_fixed::lut::{Exp2, FunctionUnit, Log2, LutConfig, Reciprocal};
+use vv_fixed::lut::{Exp2, FunctionUnit, Log2, LutConfig, Reciprocal, Rsqrt};
 use vv_fixed::{Fx, Overflow, QFormat, Rounding};
 
 const NEAR: Rounding = Rounding::HalfEven;
@@ -307,4 +307,35 @@ fn documented_tight_rows_within_bound() {
     )
     .unwrap();
     assert_within_bound("recip doc row", &r);
+}
+
+#[test]
+fn rsqrt_within_bounds_and_monotone() {
+    for (inp, out) in [
+        (
+            QFormat::unsigned(16, 14),
+            QFormat::unsigned(20, 16).with_rounding(NEAR),
+        ),
+        (QFormat::unsigned(12, 4), QFormat::unsigned(16, 15)),
+        (
+            QFormat::signed(24, 20),
+            QFormat::unsigned(24, 12).with_rounding(Rounding::HalfUp),
+        ),
+    ] {
+        for cfg in configs() {
+            let u = Rsqrt::new(cfg, inp, out).unwrap();
+            assert_within_bound(&format!("rsqrt {cfg:?} {inp:?}"), &u);
+        }
+    }
+    // Exact on powers of four, both parities of the exponent, and x <= 0 flagged.
+    let inp = QFormat::unsigned(16, 8);
+    let out = QFormat::unsigned(24, 16).with_rounding(NEAR);
+    let u = Rsqrt::new(LutConfig::new(8, 18, true), inp, out).unwrap();
+    for (x, want) in [(4.0, 0.5), (0.25, 2.0), (1.0, 1.0), (16.0, 0.25)] {
+        let (r, _) = u.eval(Fx::from_f64(x, inp).unwrap().0);
+        assert_eq!(r.to_f64(), want, "rsqrt({x})");
+    }
+    let (r, _) = u.eval(Fx::from_f64(2.0, inp).unwrap().0);
+    assert!((r.to_f64() - 0.5f64.sqrt()).abs() < 2e-5);
+    assert!(u.eval_raw(0).1.overflow);
 }

@@ -101,6 +101,49 @@ pub struct DatapathConfig {
     /// Bilinear / trilinear filter weights.
     #[serde(with = "QFormatUnchecked")]
     pub weight: QFormat,
+    // Texture, medium and shader words (docs/FIXED_POINT.md, "Texture, medium and shader").
+    /// Texture-space position of a segment's midpoint and the texture-space ray direction per
+    /// unit eye depth.
+    #[serde(with = "QFormatUnchecked")]
+    pub texpos: QFormat,
+    /// Output of the log2 unit: log2 of the segment length and the LOD sum before clamping.
+    #[serde(with = "QFormatUnchecked")]
+    pub log2: QFormat,
+    /// Table of the log2 units (LOD, specular power).
+    pub log2_lut: LutConfig,
+    /// Extinction σ per world unit: a material's density, σᵢ = density·opac and Σσᵢ.
+    #[serde(with = "QFormatUnchecked")]
+    pub extinction: QFormat,
+    /// Texel mean (R+G+B)/3 and the opacity taken from it.
+    #[serde(with = "QFormatUnchecked")]
+    pub opac: QFormat,
+    /// Density-weighted colour sum Σσᵢ·colourᵢ of overlapping media.
+    #[serde(with = "QFormatUnchecked")]
+    pub wcolour: QFormat,
+    /// 1/Σσ (reciprocal unit with the recip_lut table), for the density-weighted colour.
+    #[serde(with = "QFormatUnchecked")]
+    pub sigma_recip: QFormat,
+    /// Shader: gradient of the root-local quadrics at the hit, the perturbation-weighted
+    /// sum and its transform to world space.
+    #[serde(with = "QFormatUnchecked")]
+    pub grad: QFormat,
+    /// Shader: mantissas m ∈ [½, 1) of the block-floating scale factors (w⁻⁴ and 3fᵢqᵢ²).
+    #[serde(with = "QFormatUnchecked")]
+    pub shade_pert: QFormat,
+    /// Shader: vectors before and after normalisation (n, v, l, r) and their dot products.
+    #[serde(with = "QFormatUnchecked")]
+    pub normal: QFormat,
+    /// Output of the 1/√x unit.
+    #[serde(with = "QFormatUnchecked")]
+    pub rsqrt: QFormat,
+    pub rsqrt_lut: LutConfig,
+    /// Shader: log2(r·v) and shininess·log2(r·v), fed to the shader's exp2 unit.
+    #[serde(with = "QFormatUnchecked")]
+    pub spec_log: QFormat,
+    /// Shader: the pixel ray direction, the hit relative to the eye and the vector to a point
+    /// light, in world units.
+    #[serde(with = "QFormatUnchecked")]
+    pub shade_pos: QFormat,
 }
 
 impl ArchConfig {
@@ -152,7 +195,7 @@ impl ArchConfig {
                 msg,
             })
         };
-        let formats: [(&str, &QFormat); 13] = [
+        let formats: [(&str, &QFormat); 25] = [
             ("coeff", &d.coeff),
             ("pert", &d.pert),
             ("depth", &d.depth),
@@ -166,6 +209,18 @@ impl ArchConfig {
             ("lod", &d.lod),
             ("texel", &d.texel),
             ("weight", &d.weight),
+            ("texpos", &d.texpos),
+            ("log2", &d.log2),
+            ("extinction", &d.extinction),
+            ("opac", &d.opac),
+            ("wcolour", &d.wcolour),
+            ("sigma_recip", &d.sigma_recip),
+            ("grad", &d.grad),
+            ("shade_pert", &d.shade_pert),
+            ("normal", &d.normal),
+            ("rsqrt", &d.rsqrt),
+            ("spec_log", &d.spec_log),
+            ("shade_pos", &d.shade_pos),
         ];
         for (name, f) in formats {
             if let Err(e) = f.validate() {
@@ -282,6 +337,111 @@ impl ArchConfig {
         }
         if let Err(e) = d.exp2_lut.validate(false) {
             return fail(&["datapath", "exp2_lut"], e.to_string());
+        }
+        for (name, lut) in [("log2_lut", &d.log2_lut), ("rsqrt_lut", &d.rsqrt_lut)] {
+            if let Err(e) = lut.validate(false) {
+                return fail(&["datapath", name], e.to_string());
+            }
+        }
+        // The sign of a word is the algorithm's, not a choice: a word that can go negative is
+        // signed, one that cannot is unsigned (a sign bit it never uses would be ignored).
+        for (name, f, signed) in [
+            ("recip", &d.recip, false),
+            ("sigma", &d.sigma, false),
+            ("transparency", &d.transparency, false),
+            ("opacity", &d.opacity, false),
+            ("colour", &d.colour, false),
+            ("texcoord", &d.texcoord, false),
+            ("lod", &d.lod, false),
+            ("texel", &d.texel, false),
+            ("weight", &d.weight, false),
+            ("texpos", &d.texpos, true),
+            ("log2", &d.log2, true),
+            ("extinction", &d.extinction, false),
+            ("opac", &d.opac, false),
+            ("wcolour", &d.wcolour, false),
+            ("sigma_recip", &d.sigma_recip, false),
+            ("grad", &d.grad, true),
+            ("shade_pert", &d.shade_pert, false),
+            ("normal", &d.normal, true),
+            ("rsqrt", &d.rsqrt, false),
+            ("spec_log", &d.spec_log, true),
+            ("shade_pos", &d.shade_pos, true),
+        ] {
+            if f.signed != signed {
+                let what = if signed {
+                    "is signed (its values can be negative)"
+                } else {
+                    "is unsigned (its values are never negative)"
+                };
+                return fail(&["datapath", name, "signed"], format!("{name} {what}"));
+            }
+        }
+        // Words bounded by construction (values in [0, 1] or clamped before the word, unit
+        // vectors, mantissas) and the LOD sum, which must saturate before its clamp: an
+        // overflow mode other than Saturate would never act, or alias levels.
+        for (name, f) in [
+            ("transparency", &d.transparency),
+            ("opacity", &d.opacity),
+            ("texel", &d.texel),
+            ("weight", &d.weight),
+            ("lod", &d.lod),
+            ("log2", &d.log2),
+            ("opac", &d.opac),
+            ("normal", &d.normal),
+            ("rsqrt", &d.rsqrt),
+            ("shade_pert", &d.shade_pert),
+        ] {
+            if f.overflow != Overflow::Saturate {
+                return fail(
+                    &["datapath", name, "overflow"],
+                    format!("{name} is bounded by construction or must saturate: only Saturate is accepted"),
+                );
+            }
+        }
+        if d.texcoord.int_bits() != 0 {
+            return fail(
+                &["datapath", "texcoord", "total_bits"],
+                format!(
+                    "texture coordinates are a fraction in [0, 1): total_bits must equal frac_bits ({})",
+                    d.texcoord.frac_bits
+                ),
+            );
+        }
+        for (name, f, int) in [
+            ("texpos", &d.texpos, 1),
+            ("log2", &d.log2, 5),
+            ("extinction", &d.extinction, 1),
+            ("opac", &d.opac, 1),
+            ("wcolour", &d.wcolour, 1),
+            ("sigma_recip", &d.sigma_recip, 1),
+            ("grad", &d.grad, 1),
+            ("normal", &d.normal, 2),
+            ("rsqrt", &d.rsqrt, 2),
+            ("spec_log", &d.spec_log, 1),
+            ("shade_pos", &d.shade_pos, 1),
+        ] {
+            if f.int_bits() < int || f.frac_bits < 1 {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!(
+                        "{name} needs at least {int} integer bit(s) and 1 fraction bit (has {} and {})",
+                        f.int_bits(),
+                        f.frac_bits
+                    ),
+                );
+            }
+        }
+        let sp = &d.shade_pert;
+        if !(4..=30).contains(&sp.frac_bits) || sp.int_bits() < 0 {
+            return fail(
+                &["datapath", "shade_pert", "frac_bits"],
+                format!(
+                    "mantissas in [1/2, 1) need 4..=30 fraction bits and no negative integer bits (got frac_bits {}, {} integer bits)",
+                    sp.frac_bits,
+                    sp.int_bits()
+                ),
+            );
         }
         let a = &self.algorithm;
         if a.depth_bits == 0 || a.depth_bits > 24 {

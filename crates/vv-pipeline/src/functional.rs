@@ -71,7 +71,7 @@ impl FixedPointSummary {
 
 /// An object in a node's mask: known inside (no coefficients), or possibly crossing with its
 /// base and perturbation quadrics in the node's local coordinates.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Entry {
     pub id: usize,
     pub inside: bool,
@@ -83,7 +83,7 @@ pub struct Entry {
 }
 
 /// A node: a square of `size` pixels at (x0, y0) times depths [z0, z1) of the depth grid.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Node {
     pub x0: u32,
     pub y0: u32,
@@ -117,7 +117,7 @@ impl Node {
 }
 
 /// Work for one pixel that leaves the subdivision stage, in depth order.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum Leaf {
     /// Media `media` between half-step depths z2a and z2b.
     Segment {
@@ -152,17 +152,35 @@ impl Leaf {
     }
 }
 
-/// A segment's medium after the texture unit: its length word and the density-weighted
-/// extinction and colour of its media.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A segment's medium after the texture unit, as raw words: its length (depth word), the
+/// extinction σ₂ = Σσ/ln 2 of its media (sigma word) and their density-weighted colour
+/// (colour words).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Medium {
     pub len: i128,
-    pub sigma: f64,
-    pub colour: DVec3,
+    pub sigma2: i128,
+    pub colour: [i128; 3],
+}
+
+/// The fields of a quadric on a link (`FxQuadric`, raw words), for the test that no link
+/// carries a float (`vv-cycle/src/msg.rs`): destructured without `..`, so a new field of
+/// `FxQuadric` does not compile until it is listed here.
+impl Serialize for FxQuadric {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let FxQuadric { a, b, c, exp, err } = self;
+        let mut st = s.serialize_struct("FxQuadric", 5)?;
+        st.serialize_field("a", a)?;
+        st.serialize_field("b", b)?;
+        st.serialize_field("c", c)?;
+        st.serialize_field("exp", exp)?;
+        st.serialize_field("err", err)?;
+        st.end()
+    }
 }
 
 /// What the evaluator said about a node.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Tested {
     /// Every object is outside: the node is culled.
     Empty,
@@ -188,6 +206,13 @@ pub struct Setup<'a> {
     eps: i128,
     inv_cos: Vec<i128>,
     bg: [i128; 3],
+    /// Per texture: its address constants.
+    tex: Vec<texture::TexSetup>,
+    /// Per object: its medium's constants (None for opaque objects).
+    media: Vec<Option<texture::MediumConst>>,
+    /// The shader's frame constants and per-object constants.
+    shade: shader::ShadeConst,
+    shade_obj: Vec<shader::ObjShade>,
     /// Per object: dropped by the setup unit's view-volume test.
     culled: Vec<bool>,
     /// The registered datapaths with the events of setup itself: a model that counts its
@@ -218,6 +243,23 @@ impl<'a> Setup<'a> {
         let cfg = arch.algorithm;
         let eps = acc::epsilon_raw(cfg.epsilon, &u);
         let bg = acc::colour(scene.background.to_array(), &u, reg);
+        let tex = scene
+            .textures
+            .iter()
+            .map(|t| texture::setup(t, cam, cfg.lod_bias, &u, reg))
+            .collect();
+        let media = scene
+            .objects
+            .iter()
+            .map(|o| texture::medium_const(&o.material, &u, reg))
+            .collect();
+        let shade = shader::frame_const(scene, levels, &u, reg);
+        let shade_obj = scene
+            .objects
+            .iter()
+            .zip(&objects)
+            .map(|(o, so)| shader::object_const(scene, o, so, levels, &u, reg))
+            .collect();
         Ok(Setup {
             scene,
             arch: arch.clone(),
@@ -236,6 +278,10 @@ impl<'a> Setup<'a> {
             eps,
             inv_cos,
             bg,
+            tex,
+            media,
+            shade,
+            shade_obj,
             culled: if arch.cycle.skips.setup_culling {
                 crate::cull::view_culled(scene)
             } else {
@@ -563,19 +609,58 @@ impl<'a> Setup<'a> {
         })
     }
 
-    /// The segment's world-space midpoint and length (f64), for the texture unit's address
-    /// generation and cache model.
-    pub fn segment_geometry(&self, x: u32, y: u32, z2a: u64, z2b: u64) -> (DVec3, f64) {
-        let cam = &self.scene.camera;
-        let (sx, sy) = (x as f64 + 0.5, y as f64 + 0.5);
-        let zs = self.zscale / 2.0;
-        let a = cam.screen_to_world(DVec3::new(sx, sy, z2a as f64 * zs));
-        let b = cam.screen_to_world(DVec3::new(sx, sy, z2b as f64 * zs));
-        ((a + b) / 2.0, (b - a).length())
+    /// Eye depths of a segment's ends and its world length (depth words).
+    fn segment_depths<S: EventSink>(
+        &self,
+        pixel: usize,
+        z2a: u64,
+        z2b: u64,
+        sink: &mut S,
+    ) -> (i128, i128) {
+        let bits = self.arch.algorithm.depth_bits;
+        let d0 = acc::eye_depth(&self.map, z2a, bits, &self.u, sink);
+        let d1 = acc::eye_depth(&self.map, z2b, bits, &self.u, sink);
+        let len = acc::segment_length(d0, d1, self.inv_cos[pixel], &self.u, sink);
+        let f = self.u.depth.fmt;
+        let mid = crate::datapath::counted(
+            &self.u.depth,
+            crate::datapath::scaled(d0 + d1, f.frac_bits as i32 + 1, &f),
+            sink,
+        );
+        (mid, len)
     }
 
-    /// The texture unit's step: segment length (eq. 4) and the media sampled once at the LOD
-    /// of that length. None when the media have no density there.
+    /// The texture reads of a segment: for each textured medium, the texture and the
+    /// address words (coordinates, LOD) its filter reads at. The texture unit's datapath and
+    /// its texel cache both take their addresses from here.
+    pub fn texture_reads<S: EventSink>(
+        &self,
+        leaf: &Leaf,
+        sink: &mut S,
+        mut f: impl FnMut(usize, [i128; 3], i128),
+    ) {
+        let Leaf::Segment {
+            pixel,
+            x,
+            y,
+            z2a,
+            z2b,
+            ref media,
+        } = *leaf
+        else {
+            return;
+        };
+        let (mid, len) = self.segment_depths(pixel, z2a, z2b, sink);
+        for t in self.textures_of(media) {
+            let tex = &self.scene.textures[t];
+            let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
+            f(t, uvw, lod);
+        }
+    }
+
+    /// The texture unit's step: segment length (eq. 4), each medium's σ and colour with its
+    /// texture read once at the LOD of that length, and their density-weighted mix. None
+    /// when the media have no density there.
     pub fn sample_media<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> Option<Medium> {
         let Leaf::Segment {
             pixel,
@@ -588,34 +673,25 @@ impl<'a> Setup<'a> {
         else {
             return None;
         };
-        let bits = self.arch.algorithm.depth_bits;
-        let d0 = acc::eye_depth(&self.map, z2a, bits, &self.u, sink);
-        let d1 = acc::eye_depth(&self.map, z2b, bits, &self.u, sink);
-        let len = acc::segment_length(d0, d1, self.inv_cos[pixel], &self.u, sink);
-        let len_world = self.u.depth.fmt.to_f64(len);
-        let (mid, _) = self.segment_geometry(x, y, z2a, z2b);
-        let (mut sigma, mut col) = (0.0, DVec3::ZERO);
+        let (mid, len) = self.segment_depths(pixel, z2a, z2b, sink);
+        let mut mix = texture::Mix::default();
         for &id in media {
-            let m = &self.scene.objects[id].material;
-            let (s, c) = texture::medium(
-                self.scene,
-                m,
-                mid,
-                len_world,
-                self.arch.algorithm.lod_bias,
-                &self.u,
-                sink,
-            );
-            sigma += s;
-            col += c * s;
+            let Some(mc) = &self.media[id] else {
+                continue;
+            };
+            let texel = mc.texture.map(|t| {
+                let tex = &self.scene.textures[t];
+                let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
+                texture::sample(tex, uvw, lod, &self.u, sink)
+            });
+            let (s, c) = texture::medium(mc, texel, &self.u, sink);
+            texture::mix_add(&mut mix, s, c, &self.u, sink);
         }
-        if sigma <= 0.0 {
-            return None;
-        }
+        let (sigma2, colour) = texture::mix_resolve(&mix, &self.u, sink)?;
         Some(Medium {
             len,
-            sigma,
-            colour: col / sigma,
+            sigma2,
+            colour,
         })
     }
 
@@ -624,12 +700,22 @@ impl<'a> Setup<'a> {
         let Leaf::Hit { x, y, id, z2, .. } = *leaf else {
             return [0; 3];
         };
-        let cam = &self.scene.camera;
-        let sz = z2 as f64 * self.zscale / 2.0;
-        let p = cam.screen_to_world(DVec3::new(x as f64 + 0.5, y as f64 + 0.5, sz));
-        let o = &self.scene.objects[id];
-        let n = o.form.normal(p).unwrap_or(-cam.forward);
-        shader::shade(self.scene, &o.material, p, n, &self.u, sink)
+        let bits = self.arch.algorithm.depth_bits;
+        // The hit's eye depth is needed only for the vectors to point lights.
+        let d = if self.shade.needs_depth() {
+            acc::eye_depth(&self.map, z2, bits, &self.u, sink)
+        } else {
+            0
+        };
+        let hit = shader::Hit {
+            x,
+            y,
+            z2,
+            depth_bits: bits,
+            levels: self.levels,
+            depth: d,
+        };
+        shader::shade(&self.shade, &self.shade_obj[id], hit, &self.u, sink)
     }
 
     /// The accumulator's step for a segment: P = 1 − 2^(−ΔZ·σ₂), C += colour·P·T, T *= 1 − P.
@@ -640,10 +726,8 @@ impl<'a> Setup<'a> {
         m: &Medium,
         sink: &mut S,
     ) -> bool {
-        let s2 = acc::sigma2(m.sigma, &self.u, sink);
-        let colour = acc::colour(m.colour.to_array(), &self.u, sink);
-        let tseg = acc::segment_transparency(m.len, s2, &self.u, sink);
-        acc::accumulate(px, colour, tseg, &self.u, sink);
+        let tseg = acc::segment_transparency(m.len, m.sigma2, &self.u, sink);
+        acc::accumulate(px, m.colour, tseg, &self.u, sink);
         self.arch.algorithm.early_termination && acc::below_epsilon(px, self.eps)
     }
 

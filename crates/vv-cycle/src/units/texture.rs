@@ -3,8 +3,9 @@
 //!
 //! The values come from the texture datapath (`Setup::sample_media`, the same step the
 //! functional model runs); the cache and memory only decide *when* an item may leave. Which
-//! texels a read touches is worked out from the f64 coordinates: a timing estimate that
-//! cannot change a pixel.
+//! texels a read touches comes from the same coordinate and LOD words the filter uses
+//! (`Setup::texture_reads`, `datapath::texture::for_each_tap`), so the lines fetched are the
+//! lines the filter reads.
 //!
 //! Cost model: a textured item occupies the address/filter stage for max(⌈taps /
 //! taps_per_cycle⌉, bank cycles, 1) cycles, where taps are the texels its filters read (1
@@ -19,10 +20,10 @@ use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::cache::TexelCache;
 use crate::msg::Msg;
 use std::collections::VecDeque;
-use vv_fixed::DatapathRegistry;
+use vv_fixed::{DatapathRegistry, NoCount};
+use vv_pipeline::datapath::texture;
 use vv_pipeline::functional::{Leaf, Setup};
 use vv_pipeline::timing::TextureParams;
-use vv_scene::Filter;
 use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
 
 /// Texture-unit event counts (summed over pipelines in the report's `work`).
@@ -141,69 +142,25 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
         }
     }
 
-    /// The cache lines (deduplicated, in `self.lines`) and texel count of a segment's reads.
+    /// The cache lines (deduplicated, in `self.lines`) and texel count of a segment's reads:
+    /// the texels the filter reads, from the same address words (`Setup::texture_reads`,
+    /// `texture::for_each_tap`); counted nowhere, the datapath step counts them once.
     fn footprint(&mut self, leaf: &Leaf) -> u64 {
         self.lines.clear();
-        let Leaf::Segment {
-            x,
-            y,
-            z2a,
-            z2b,
-            media,
-            ..
-        } = leaf
-        else {
-            return 0;
-        };
-        let (mid, len) = self.setup.segment_geometry(*x, *y, *z2a, *z2b);
-        let bias = self.setup.arch.algorithm.lod_bias;
         let mut texels = 0;
-        for t in self.setup.textures_of(media) {
-            let tex = &self.setup.scene.textures[t];
-            let lod = tex.lod(len, bias);
-            let uvw = tex.coords(mid);
-            let levels: &[usize] = &match tex.filter {
-                Filter::Nearest | Filter::Bilinear => [lod.round() as usize; 2],
-                Filter::Trilinear => [
-                    lod.floor() as usize,
-                    (lod.floor() as usize + 1).min(tex.max_level()),
-                ],
-            };
-            let levels = if levels[0] == levels[1] {
-                &levels[..1]
-            } else {
-                levels
-            };
-            for &lv in levels {
-                let l = &tex.levels[lv];
-                let [nx, ny, nz] = l.dims;
-                let z = ((uvw[2] * nz as f64) as usize).min(nz - 1);
-                let mut touch = |xi: usize, yi: usize| {
-                    let addr = self.bases[t][lv] + ((z * ny + yi) * nx + xi) as u64;
-                    let line = self.cache.line_of(addr);
-                    if !self.lines.contains(&line) {
-                        self.lines.push(line);
-                    }
-                };
-                if tex.filter == Filter::Nearest {
-                    touch(
-                        ((uvw[0] * nx as f64) as usize).min(nx - 1),
-                        ((uvw[1] * ny as f64) as usize).min(ny - 1),
-                    );
-                    texels += 1;
-                } else {
-                    let fx = (uvw[0] * nx as f64 - 0.5).floor() as i64;
-                    let fy = (uvw[1] * ny as f64 - 0.5).floor() as i64;
-                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                        touch(
-                            (fx + dx).rem_euclid(nx as i64) as usize,
-                            (fy + dy).rem_euclid(ny as i64) as usize,
-                        );
-                    }
-                    texels += 4;
+        let (setup, bases, cache, lines) = (self.setup, &self.bases, &self.cache, &mut self.lines);
+        setup.texture_reads(leaf, &mut NoCount, |t, uvw, lod| {
+            let tex = &setup.scene.textures[t];
+            texture::for_each_tap(tex, uvw, lod, &setup.u, |lv, x, y, z| {
+                let [nx, ny, _] = tex.levels[lv].dims;
+                let addr = bases[t][lv] + ((z * ny + y) * nx + x) as u64;
+                let line = cache.line_of(addr);
+                if !lines.contains(&line) {
+                    lines.push(line);
                 }
-            }
-        }
+                texels += 1;
+            });
+        });
         texels
     }
 

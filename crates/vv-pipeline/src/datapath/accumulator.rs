@@ -79,9 +79,15 @@ pub fn segment_length<S: EventSink>(d0: i128, d1: i128, ic: i128, u: &Units, sin
     counted(&u.depth, arith::mul(dd, &f, ic, &f, &f), sink)
 }
 
-/// σ₂ = σ / ln 2 of a medium (σ: extinction per world unit), into the sigma format.
-pub fn sigma2<S: EventSink>(sigma: f64, u: &Units, sink: &mut S) -> i128 {
-    quant(&u.sigma, (sigma / std::f64::consts::LN_2).max(0.0), sink)
+/// σ₂ = σ / ln 2 (sigma word) of an extinction σ per world unit (extinction word): a
+/// multiply by the constant 1/ln 2 (a sigma word), no divider.
+pub fn sigma2<S: EventSink>(sigma: i128, u: &Units, sink: &mut S) -> i128 {
+    let sf = u.sigma.fmt;
+    counted(
+        &u.sigma,
+        arith::mul(sigma, &u.extinction.fmt, u.inv_ln2, &sf, &sf),
+        sink,
+    )
 }
 
 /// A segment's transparency 2^(−ΔZ·σ₂) in the transparency format, clamped to ≤ 1.
@@ -220,7 +226,7 @@ mod tests {
             let cres = u.colour.fmt.resolution();
             for (n, &(sigma, len, g)) in segs.iter().enumerate() {
                 let before = px.t;
-                let s2 = sigma2(sigma, &u, &mut reg);
+                let s2 = sigma2(quant(&u.extinction, sigma, &mut reg), &u, &mut reg);
                 let l = quant(&u.depth, len, &mut reg);
                 let ts = segment_transparency(l, s2, &u, &mut reg);
                 prop_assert!((0..=one_t).contains(&ts));

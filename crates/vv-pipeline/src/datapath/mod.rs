@@ -12,8 +12,8 @@ pub mod shader;
 pub mod texture;
 
 use crate::arch::DatapathConfig;
-use vv_fixed::lut::{Exp2, Reciprocal};
-use vv_fixed::{Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
+use vv_fixed::lut::{Exp2, Log2, Reciprocal, Rsqrt};
+use vv_fixed::{arith, Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
 
 /// The registered datapaths and function units of one pipeline, built from its config.
 #[derive(Debug, Clone)]
@@ -45,6 +45,32 @@ pub struct Units {
     pub weight: Datapath,
     pub recip_unit: Reciprocal,
     pub exp2_unit: Exp2,
+    // Texture, medium and shader words (docs/FIXED_POINT.md, "Texture, medium and shader").
+    pub texpos: Datapath,
+    pub log2: Datapath,
+    pub extinction: Datapath,
+    pub opac: Datapath,
+    pub wcolour: Datapath,
+    pub sigma_recip: Datapath,
+    pub grad: Datapath,
+    pub shade_pert: Datapath,
+    pub normal: Datapath,
+    pub rsqrt: Datapath,
+    pub spec_log: Datapath,
+    pub shade_pos: Datapath,
+    /// log2 of a segment length (depth word → log2 word), for the LOD.
+    pub log2_unit: Log2,
+    /// 1/Σσ (extinction word → sigma_recip word), for the density-weighted colour.
+    pub sigma_recip_unit: Reciprocal,
+    /// 1/√(v·v) (normal word → rsqrt word).
+    pub rsqrt_unit: Rsqrt,
+    /// The shader's log2(r·v) (normal word → spec_log word) and 2^(s·log2(r·v)) (spec_log →
+    /// normal word): the specular power.
+    pub spec_log2_unit: Log2,
+    pub spec_exp2_unit: Exp2,
+    /// The constants ⅓ (opac word) and 1/ln 2 (sigma word), quantised once.
+    pub third: i128,
+    pub inv_ln2: i128,
 }
 
 impl Units {
@@ -74,7 +100,46 @@ impl Units {
             weight: reg.register("weight", cfg.weight)?,
             recip_unit: Reciprocal::new(cfg.recip_lut, cfg.depth, cfg.recip)?,
             exp2_unit: Exp2::new(cfg.exp2_lut, cfg.exp_arg, cfg.transparency)?,
+            texpos: reg.register("texpos", cfg.texpos)?,
+            log2: reg.register("log2", cfg.log2)?,
+            extinction: reg.register("extinction", cfg.extinction)?,
+            opac: reg.register("opac", cfg.opac)?,
+            wcolour: reg.register("wcolour", cfg.wcolour)?,
+            sigma_recip: reg.register("sigma_recip", cfg.sigma_recip)?,
+            grad: reg.register("grad", cfg.grad)?,
+            shade_pert: reg.register("shade_pert", cfg.shade_pert)?,
+            normal: reg.register("normal", cfg.normal)?,
+            rsqrt: reg.register("rsqrt", cfg.rsqrt)?,
+            spec_log: reg.register("spec_log", cfg.spec_log)?,
+            shade_pos: reg.register("shade_pos", cfg.shade_pos)?,
+            log2_unit: Log2::new(cfg.log2_lut, cfg.depth, cfg.log2)?,
+            sigma_recip_unit: Reciprocal::new(cfg.recip_lut, cfg.extinction, cfg.sigma_recip)?,
+            rsqrt_unit: Rsqrt::new(cfg.rsqrt_lut, cfg.normal, cfg.rsqrt)?,
+            spec_log2_unit: Log2::new(cfg.log2_lut, cfg.normal, cfg.spec_log)?,
+            spec_exp2_unit: Exp2::new(cfg.exp2_lut, cfg.spec_log, cfg.normal)?,
+            third: constant(1.0 / 3.0, &cfg.opac),
+            inv_ln2: constant(std::f64::consts::LOG2_E, &cfg.sigma),
         })
+    }
+}
+
+/// A constant of the datapath maths (a ROM word) in format `f`, nearest (saturated if `f`
+/// cannot hold it; the arch loader checks the formats hold 1).
+fn constant(x: f64, f: &QFormat) -> i128 {
+    let nearest = f
+        .with_rounding(vv_fixed::Rounding::HalfEven)
+        .with_overflow(Overflow::Saturate);
+    nearest.from_f64(x).map(|(r, _)| r).unwrap_or(0)
+}
+
+/// `raw · 2^(−frac)` rounded once into `out` (frac may be negative): a shift into a word.
+#[inline]
+pub(crate) fn scaled(raw: i128, frac: i32, out: &QFormat) -> (i128, Status) {
+    const INT: QFormat = QFormat::signed(120, 0);
+    if frac >= 0 {
+        arith::shr(raw, &INT, frac as u32, out)
+    } else {
+        arith::shl(raw, &INT, frac.unsigned_abs(), out)
     }
 }
 

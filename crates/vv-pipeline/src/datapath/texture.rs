@@ -1,29 +1,167 @@
-//! The texture / MIP unit: texture coordinates and level of detail in their formats, texel
-//! fetch from the MIP pyramid with texels quantised to the texel format, and the bilinear /
-//! trilinear filter with quantised weights.
+//! The texture / MIP unit: address generation (texture-space position, coordinates and
+//! level of detail), texel fetch from the MIP pyramid with texels quantised to the texel
+//! format, the bilinear / trilinear filter with quantised weights, and the medium's
+//! composition (σ = density·opac(texel), colour∘texel, the density-weighted mix of
+//! overlapping media and σ₂ = σ/ln 2), all in the arch file's words.
 //!
-//! Address generation (world → texture space, the spherical parameterisation's atan2/acos
-//! and the log2 of the LOD) is computed in f64 and quantised at the unit's output: those are
-//! per-segment set-up computations whose precision shows up only through the coordinate and
-//! LOD words, which is what this models. The filter itself runs in fixed point.
+//! Address generation is fixed point: the texture-space position of a segment's midpoint is
+//! t = e + d·(r₀ + sx·r_x + sy·r_y) (texpos words; e, r₀, r_x, r_y are per-texture constants
+//! the host computes once per frame, d the midpoint's eye depth word), the layered
+//! coordinates are (t + 1)/2 requantised into the texcoord word (whose overflow mode is the
+//! addressing mode: `Wrap` repeats the texture like the float model, `Saturate` clamps to the
+//! edge), and the LOD is log2(ΔZ) through the log2 unit plus the per-texture constant
+//! bias − log2(texel size), clamped to the pyramid and requantised into the lod word. The
+//! spherical parameterisation's atan2/acos are still f64 of the fixed texture-space position
+//! (no shipped scene uses it; docs/FIXED_POINT.md).
+//!
+//! The texel cache of the cycle model is fed by [`for_each_tap`] from the same coordinate
+//! and LOD words as the filter, so the lines it fetches are the texels the filter reads.
 
-use super::{counted, quant, Units};
+use super::{counted, quant, scaled, Units};
 use glam::DVec3;
-use vv_fixed::{arith, EventSink};
-use vv_scene::def::Filter;
-use vv_scene::{Material, Scene, Texture};
+use vv_fixed::lut::FunctionUnit;
+use vv_fixed::{arith, EventSink, QFormat};
+use vv_scene::def::{Filter, Parameterization};
+use vv_scene::{Camera, Material, OpacityFrom, Texture};
 
-/// Texture coordinates (u, v, w) ∈ [0, 1) of a world point, in the texcoord format (wrapped).
-pub fn coords<S: EventSink>(tex: &Texture, x: DVec3, u: &Units, sink: &mut S) -> [i128; 3] {
-    let f = u.texcoord.fmt;
-    let modulo = 1i128 << f.frac_bits.max(0);
-    tex.coords(x)
-        .map(|c| quant(&u.texcoord, c, sink).rem_euclid(modulo))
+/// Per-texture constants of address generation (host setup, once per frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TexSetup {
+    /// The eye in texture space (texpos words).
+    pub eye: [i128; 3],
+    /// Texture-space ray direction per unit eye depth: r₀ + sx·r_x + sy·r_y (texpos words).
+    pub r0: [i128; 3],
+    pub rx: [i128; 3],
+    pub ry: [i128; 3],
+    /// bias − log2(texel size in world units) (log2 word).
+    pub lod_offset: i128,
 }
 
-/// Level of detail for a footprint of `extent` world units (plus bias), in the lod format.
-pub fn lod<S: EventSink>(tex: &Texture, extent: f64, bias: f64, u: &Units, sink: &mut S) -> i128 {
-    quant(&u.lod, tex.lod(extent, bias), sink)
+/// The world-space direction of the ray through screen point (sx, sy), scaled so that one
+/// unit of it is one unit of eye depth: affine in (sx, sy) for the pinhole camera, returned
+/// as (r₀, r_x, r_y).
+pub fn ray_terms(cam: &Camera) -> (DVec3, DVec3, DVec3) {
+    let at = |sx: f64, sy: f64| {
+        let sz = 0.5;
+        let p = cam.screen_to_world(DVec3::new(sx, sy, sz));
+        (p - cam.eye) / cam.depth_of_sz(sz)
+    };
+    let r0 = at(0.0, 0.0);
+    (r0, at(1.0, 0.0) - r0, at(0.0, 1.0) - r0)
+}
+
+/// Setup (host, f64): a texture's address constants, quantised into their words.
+pub fn setup<S: EventSink>(
+    tex: &Texture,
+    cam: &Camera,
+    bias: f64,
+    u: &Units,
+    sink: &mut S,
+) -> TexSetup {
+    let (r0, rx, ry) = ray_terms(cam);
+    let m = &tex.world_to_tex;
+    let q = |v: DVec3, sink: &mut S| v.to_array().map(|c| quant(&u.texpos, c, sink));
+    TexSetup {
+        eye: q(m.transform_point3(cam.eye), sink),
+        r0: q(m.transform_vector3(r0), sink),
+        rx: q(m.transform_vector3(rx), sink),
+        ry: q(m.transform_vector3(ry), sink),
+        lod_offset: quant(&u.log2, bias - tex.texel_world.log2(), sink),
+    }
+}
+
+/// The texture-space position at eye depth `d` (depth word) on the ray through pixel (x, y).
+pub fn position<S: EventSink>(
+    ts: &TexSetup,
+    x: u32,
+    y: u32,
+    d: i128,
+    u: &Units,
+    sink: &mut S,
+) -> [i128; 3] {
+    let f = u.texpos.fmt;
+    // Pixel centres x + ½ are exact with one fraction bit.
+    let half = QFormat::signed(40, 1);
+    let (sx, sy) = (2 * x as i128 + 1, 2 * y as i128 + 1);
+    let mut t = [0; 3];
+    for k in 0..3 {
+        let a = counted(&u.texpos, arith::mul(sx, &half, ts.rx[k], &f, &f), sink);
+        let b = counted(&u.texpos, arith::mul(sy, &half, ts.ry[k], &f, &f), sink);
+        let r = counted(&u.texpos, arith::add(ts.r0[k], &f, a, &f, &f), sink);
+        let r = counted(&u.texpos, arith::add(r, &f, b, &f, &f), sink);
+        let dr = counted(&u.texpos, arith::mul(d, &u.depth.fmt, r, &f, &f), sink);
+        t[k] = counted(&u.texpos, arith::add(ts.eye[k], &f, dr, &f, &f), sink);
+    }
+    t
+}
+
+/// Texture coordinates (u, v, w) ∈ [0, 1) of texture-space position `t` (texpos words), in
+/// the texcoord format.
+pub fn coords<S: EventSink>(tex: &Texture, t: [i128; 3], u: &Units, sink: &mut S) -> [i128; 3] {
+    let f = u.texpos.fmt;
+    match tex.parameterization {
+        Parameterization::Layered => {
+            let one = 1i128 << f.frac_bits.max(0);
+            // (t + 1)/2: an add and a shift, one rounding into the texcoord word.
+            t.map(|c| {
+                counted(
+                    &u.texcoord,
+                    scaled(c + one, f.frac_bits as i32 + 1, &u.texcoord.fmt),
+                    sink,
+                )
+            })
+        }
+        Parameterization::Spherical => {
+            let p = DVec3::from(t.map(|c| f.to_f64(c)));
+            let r = p.length();
+            let c = if r == 0.0 {
+                [0.0; 3]
+            } else {
+                let uu = p.z.atan2(p.x) / std::f64::consts::TAU + 0.5;
+                let v = (p.y / r).clamp(-1.0, 1.0).acos() / std::f64::consts::PI;
+                [uu, v, r]
+            };
+            let modulo = 1i128 << u.texcoord.fmt.frac_bits.max(0);
+            c.map(|c| quant(&u.texcoord, c - c.floor(), sink).rem_euclid(modulo))
+        }
+    }
+}
+
+/// Level of detail for a segment of length `len` (depth word): log2(len) through the log2
+/// unit, plus the texture's bias − log2(texel), clamped to the pyramid, in the lod format.
+pub fn lod<S: EventSink>(tex: &Texture, ts: &TexSetup, len: i128, u: &Units, sink: &mut S) -> i128 {
+    if len <= 0 {
+        return 0;
+    }
+    let (lg, st) = u.log2_unit.eval_raw(len);
+    u.log2.count(lg, st, sink);
+    sink.lut(u.log2.id, len, lg);
+    let f = u.log2.fmt;
+    let s = counted(&u.log2, arith::add(lg, &f, ts.lod_offset, &f, &f), sink);
+    let max = (tex.max_level() as i128) << f.frac_bits.max(0);
+    counted(
+        &u.lod,
+        arith::requantise(s.clamp(0, max), &f, &u.lod.fmt),
+        sink,
+    )
+}
+
+/// Coordinates and LOD of one texture read of a segment through pixel (x, y) with midpoint
+/// eye depth `dmid` and length `len` (depth words): the address the filter and the texel
+/// cache both use.
+#[allow(clippy::too_many_arguments)]
+pub fn address<S: EventSink>(
+    tex: &Texture,
+    ts: &TexSetup,
+    x: u32,
+    y: u32,
+    dmid: i128,
+    len: i128,
+    u: &Units,
+    sink: &mut S,
+) -> ([i128; 3], i128) {
+    let t = position(ts, x, y, dmid, u, sink);
+    (coords(tex, t, u, sink), lod(tex, ts, len, u, sink))
 }
 
 fn texel<S: EventSink>(
@@ -55,24 +193,36 @@ fn lerp<S: EventSink>(a: [i128; 3], b: [i128; 3], t: i128, u: &Units, sink: &mut
     out
 }
 
-fn nearest<S: EventSink>(
-    tex: &Texture,
-    level: usize,
+/// Texel index of coordinate word `c` (fb fraction bits) on an axis of `n` texels (nearest).
+fn index(c: i128, n: usize, fb: u32) -> usize {
+    (((c * n as i128) >> fb) as usize).min(n - 1)
+}
+
+/// The bilinear split of coordinate word `c` on an axis of `n` texels: c·n − ½ is exact in
+/// fb fraction bits (an integer multiply and a constant subtract); its integer part is the
+/// cell, its fraction the weight before requantisation.
+fn split(c: i128, n: usize, fb: u32) -> (i128, i128) {
+    let v = c * n as i128 - (1i128 << fb) / 2;
+    let cell = v >> fb;
+    (cell, v - (cell << fb))
+}
+
+/// The four (x, y) texels and the layer z of a bilinear read, and the two fractions.
+fn bilinear_taps(
+    dims: [usize; 3],
     uvw: [i128; 3],
-    u: &Units,
-    sink: &mut S,
-) -> [i128; 3] {
-    let l = &tex.levels[level];
-    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
-    let i = |c: i128, n: usize| (((c * n as i128) >> fb) as usize).min(n - 1);
-    texel(
-        tex,
-        level,
-        i(uvw[0], l.dims[0]),
-        i(uvw[1], l.dims[1]),
-        i(uvw[2], l.dims[2]),
-        u,
-        sink,
+    fb: u32,
+) -> ([(usize, usize); 4], usize, [i128; 2]) {
+    let [nx, ny, nz] = dims;
+    let (x0, fx) = split(uvw[0], nx, fb);
+    let (y0, fy) = split(uvw[1], ny, fb);
+    let wrap = |v: i128, n: usize| v.rem_euclid(n as i128) as usize;
+    let (xa, xb) = (wrap(x0, nx), wrap(x0 + 1, nx));
+    let (ya, yb) = (wrap(y0, ny), wrap(y0 + 1, ny));
+    (
+        [(xa, ya), (xb, ya), (xa, yb), (xb, yb)],
+        index(uvw[2], nz, fb),
+        [fx, fy],
     )
 }
 
@@ -83,51 +233,27 @@ fn bilinear<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
-    let l = &tex.levels[level];
-    let [nx, ny, nz] = l.dims;
     let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
-    // c·n − ½ in texcoord fraction bits, split into integer cell and fraction.
-    let split = |c: i128, n: usize, sink: &mut S| {
-        let v = c * n as i128 - (1i128 << fb) / 2;
-        let cell = v >> fb;
-        let frac = v - (cell << fb);
-        let w = counted(
+    let (taps, z, fr) = bilinear_taps(tex.levels[level].dims, uvw, fb);
+    let frac_fmt = QFormat::signed(64, fb as i8);
+    let w = |f: i128, sink: &mut S| {
+        counted(
             &u.weight,
-            arith::requantise(
-                frac,
-                &vv_fixed::QFormat::signed(64, fb as i8),
-                &u.weight.fmt,
-            ),
+            arith::requantise(f, &frac_fmt, &u.weight.fmt),
             sink,
-        );
-        (cell, w)
+        )
     };
-    let (x0, tx) = split(uvw[0], nx, sink);
-    let (y0, ty) = split(uvw[1], ny, sink);
-    let wrap = |v: i128, n: usize| v.rem_euclid(n as i128) as usize;
-    let (xa, xb) = (wrap(x0, nx), wrap(x0 + 1, nx));
-    let (ya, yb) = (wrap(y0, ny), wrap(y0 + 1, ny));
-    let z = (((uvw[2] * nz as i128) >> fb) as usize).min(nz - 1);
-    let a = texel(tex, level, xa, ya, z, u, sink);
-    let b = texel(tex, level, xb, ya, z, u, sink);
-    let c = texel(tex, level, xa, yb, z, u, sink);
-    let d = texel(tex, level, xb, yb, z, u, sink);
-    let top = lerp(a, b, tx, u, sink);
-    let bot = lerp(c, d, tx, u, sink);
+    let (tx, ty) = (w(fr[0], sink), w(fr[1], sink));
+    let t = taps.map(|(x, y)| texel(tex, level, x, y, z, u, sink));
+    let top = lerp(t[0], t[1], tx, u, sink);
+    let bot = lerp(t[2], t[3], tx, u, sink);
     lerp(top, bot, ty, u, sink)
 }
 
-/// Filtered texel (texel format) at coordinates `uvw` (texcoord words) and level of detail
-/// `lod_raw` (lod word), with the texture's filter.
-pub fn sample<S: EventSink>(
-    tex: &Texture,
-    uvw: [i128; 3],
-    lod_raw: i128,
-    u: &Units,
-    sink: &mut S,
-) -> [i128; 3] {
-    let lf = u.lod.fmt;
-    let fb = lf.frac_bits.max(0) as u32;
+/// The levels a read at `lod_raw` touches: one (nearest, bilinear, or trilinear on an
+/// integer LOD) or two with the blend fraction (lod word).
+fn levels(tex: &Texture, lod_raw: i128, u: &Units) -> (usize, Option<usize>, i128) {
+    let fb = u.lod.fmt.frac_bits.max(0) as u32;
     let max = tex.max_level();
     let int = ((lod_raw >> fb) as usize).min(max);
     let frac = lod_raw & ((1i128 << fb) - 1);
@@ -139,50 +265,201 @@ pub fn sample<S: EventSink>(
             } else {
                 int
             };
-            if tex.filter == Filter::Nearest {
-                nearest(tex, lvl, uvw, u, sink)
-            } else {
-                bilinear(tex, lvl, uvw, u, sink)
-            }
+            (lvl, None, 0)
         }
         Filter::Trilinear => {
             let l1 = (int + 1).min(max);
-            let a = bilinear(tex, int, uvw, u, sink);
             if frac == 0 || l1 == int {
-                return a;
+                (int, None, 0)
+            } else {
+                (int, Some(l1), frac)
             }
-            let b = bilinear(tex, l1, uvw, u, sink);
-            let t = counted(&u.weight, arith::requantise(frac, &lf, &u.weight.fmt), sink);
-            lerp(a, b, t, u, sink)
         }
     }
 }
 
-/// Extinction σ per world unit and colour of a translucent material's medium at `x` for a
-/// footprint of `extent` world units: density·opac(texel) and colour∘texel, from the filtered
-/// texel word (σ and colour leave this unit as f64 of quantised inputs; the accumulator
-/// quantises them into its formats).
-pub fn medium<S: EventSink>(
-    scene: &Scene,
-    material: &Material,
-    x: DVec3,
-    extent: f64,
-    bias: f64,
+/// Every texel (level, x, y, z) the filter reads at coordinates `uvw` and level of detail
+/// `lod_raw`, in the order the filter reads them: what the texel cache is asked for.
+pub fn for_each_tap(
+    tex: &Texture,
+    uvw: [i128; 3],
+    lod_raw: i128,
+    u: &Units,
+    mut f: impl FnMut(usize, usize, usize, usize),
+) {
+    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
+    let (l0, l1, _) = levels(tex, lod_raw, u);
+    for lv in std::iter::once(l0).chain(l1) {
+        let dims = tex.levels[lv].dims;
+        if tex.filter == Filter::Nearest {
+            let [nx, ny, nz] = dims;
+            f(
+                lv,
+                index(uvw[0], nx, fb),
+                index(uvw[1], ny, fb),
+                index(uvw[2], nz, fb),
+            );
+        } else {
+            let (taps, z, _) = bilinear_taps(dims, uvw, fb);
+            for (x, y) in taps {
+                f(lv, x, y, z);
+            }
+        }
+    }
+}
+
+/// Filtered texel (texel format) at coordinates `uvw` (texcoord words) and level of detail
+/// `lod_raw` (lod word), with the texture's filter.
+pub fn sample<S: EventSink>(
+    tex: &Texture,
+    uvw: [i128; 3],
+    lod_raw: i128,
     u: &Units,
     sink: &mut S,
-) -> (f64, DVec3) {
-    let texel = match *material {
-        Material::Translucent {
-            texture: Some(t), ..
-        } => {
-            let tex = &scene.textures[t];
-            let uvw = coords(tex, x, u, sink);
-            let l = lod(tex, extent, bias, u, sink);
-            Some(sample(tex, uvw, l, u, sink).map(|r| u.texel.fmt.to_f64(r)))
-        }
-        _ => None,
+) -> [i128; 3] {
+    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
+    let (l0, l1, frac) = levels(tex, lod_raw, u);
+    if tex.filter == Filter::Nearest {
+        let [nx, ny, nz] = tex.levels[l0].dims;
+        return texel(
+            tex,
+            l0,
+            index(uvw[0], nx, fb),
+            index(uvw[1], ny, fb),
+            index(uvw[2], nz, fb),
+            u,
+            sink,
+        );
+    }
+    let a = bilinear(tex, l0, uvw, u, sink);
+    let Some(l1) = l1 else {
+        return a;
     };
-    material.medium_of_texel(texel)
+    let b = bilinear(tex, l1, uvw, u, sink);
+    let t = counted(
+        &u.weight,
+        arith::requantise(frac, &u.lod.fmt, &u.weight.fmt),
+        sink,
+    );
+    lerp(a, b, t, u, sink)
+}
+
+/// A translucent material's constants as words (host setup): density (extinction word),
+/// colour (colour words), where the opacity comes from, and its texture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MediumConst {
+    pub density: i128,
+    pub colour: [i128; 3],
+    pub inverse: bool,
+    pub texture: Option<usize>,
+}
+
+/// Setup (host): a material's medium constants (None for opaque materials).
+pub fn medium_const<S: EventSink>(m: &Material, u: &Units, sink: &mut S) -> Option<MediumConst> {
+    let Material::Translucent {
+        color,
+        density,
+        texture,
+        opacity,
+    } = *m
+    else {
+        return None;
+    };
+    Some(MediumConst {
+        density: quant(&u.extinction, density.max(0.0), sink),
+        colour: color.to_array().map(|c| quant(&u.colour, c.max(0.0), sink)),
+        inverse: opacity == OpacityFrom::Inverse,
+        texture,
+    })
+}
+
+/// One medium at a point: σ = density·opac (extinction word) and colour (colour words), from
+/// the filtered texel (texel words) when textured: opac = (R+G+B)/3 or 1 − that (paper §4).
+/// The sum R+G+B is exact (two more integer bits than the texel word); the mean is its
+/// product with the constant ⅓ (an opac word).
+pub fn medium<S: EventSink>(
+    mc: &MediumConst,
+    texel: Option<[i128; 3]>,
+    u: &Units,
+    sink: &mut S,
+) -> (i128, [i128; 3]) {
+    let Some(t) = texel else {
+        return (mc.density, mc.colour);
+    };
+    let tf = u.texel.fmt;
+    let of = u.opac.fmt;
+    let sum = t[0] + t[1] + t[2];
+    let sum_fmt = QFormat::unsigned(tf.total_bits + 2, tf.frac_bits);
+    let mean = counted(&u.opac, arith::mul(sum, &sum_fmt, u.third, &of, &of), sink);
+    let opac = if mc.inverse {
+        let one = 1i128 << of.frac_bits.max(0);
+        counted(&u.opac, arith::sub(one, &of, mean, &of, &of), sink)
+    } else {
+        mean
+    };
+    let ef = u.extinction.fmt;
+    let sigma = counted(
+        &u.extinction,
+        arith::mul(mc.density, &ef, opac, &of, &ef),
+        sink,
+    );
+    let cf = u.colour.fmt;
+    let mut c = [0; 3];
+    for k in 0..3 {
+        c[k] = counted(
+            &u.colour,
+            arith::mul(mc.colour[k], &cf, t[k], &tf, &cf),
+            sink,
+        );
+    }
+    (sigma, c)
+}
+
+/// The running mix of a segment's media: Σσᵢ (extinction word) and Σσᵢ·colourᵢ (wcolour
+/// words).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Mix {
+    pub sigma: i128,
+    pub wc: [i128; 3],
+}
+
+/// Adds one medium to the mix.
+pub fn mix_add<S: EventSink>(mix: &mut Mix, sigma: i128, c: [i128; 3], u: &Units, sink: &mut S) {
+    let ef = u.extinction.fmt;
+    let wf = u.wcolour.fmt;
+    mix.sigma = counted(
+        &u.extinction,
+        arith::add(mix.sigma, &ef, sigma, &ef, &ef),
+        sink,
+    );
+    for k in 0..3 {
+        let p = counted(
+            &u.wcolour,
+            arith::mul(sigma, &ef, c[k], &u.colour.fmt, &wf),
+            sink,
+        );
+        mix.wc[k] = counted(&u.wcolour, arith::add(mix.wc[k], &wf, p, &wf, &wf), sink);
+    }
+}
+
+/// The mix's σ₂ = Σσ/ln 2 (sigma word: a multiply by the constant 1/ln 2) and its
+/// density-weighted colour Σσᵢcᵢ·(1/Σσ) (colour words, through the reciprocal unit); None
+/// when the media have no density.
+pub fn mix_resolve<S: EventSink>(mix: &Mix, u: &Units, sink: &mut S) -> Option<(i128, [i128; 3])> {
+    if mix.sigma <= 0 {
+        return None;
+    }
+    let s2 = super::accumulator::sigma2(mix.sigma, u, sink);
+    let (r, st) = u.sigma_recip_unit.eval_raw(mix.sigma);
+    u.sigma_recip.count(r, st, sink);
+    sink.lut(u.sigma_recip.id, mix.sigma, r);
+    let rf = u.sigma_recip.fmt;
+    let cf = u.colour.fmt;
+    let wf = u.wcolour.fmt;
+    let c = mix
+        .wc
+        .map(|w| counted(&u.colour, arith::mul(w, &wf, r, &rf, &cf), sink));
+    Some((s2, c))
 }
 
 #[cfg(test)]
@@ -190,6 +467,7 @@ mod tests {
     use super::*;
     use crate::arch::ArchConfig;
     use vv_fixed::DatapathRegistry;
+    use vv_scene::Scene;
 
     fn scene() -> Scene {
         let path = concat!(
@@ -200,11 +478,13 @@ mod tests {
         Scene::parse(&src, "figure4", std::path::Path::new(""), Some((16, 16))).unwrap()
     }
 
-    /// The fixed-point filter agrees with the scene's f64 sampler to within the quantisation
-    /// of texels, coordinates and weights, and a narrower arch is further off.
+    /// The fixed-point address generation and filter agree with the scene's f64 sampler to
+    /// within the quantisation of positions, coordinates, LOD, texels and weights, and a
+    /// narrower arch is further off.
     #[test]
     fn fixed_sampler_matches_float_sampler() {
         let s = scene();
+        let cam = &s.camera;
         let tex = &s.textures[0];
         let mut worst = [0.0f64; 2];
         for (k, arch) in [ArchConfig::baseline(), ArchConfig::narrow()]
@@ -213,29 +493,27 @@ mod tests {
         {
             let mut reg = DatapathRegistry::new();
             let u = Units::new(&arch.datapath, &mut reg).unwrap();
-            for i in 0..200 {
-                let t = i as f64 / 200.0;
-                let x = DVec3::new(
-                    -2.0 + 4.0 * t,
-                    -1.0 + 2.0 * (t * 7.3).fract(),
-                    -1.0 + 2.0 * (t * 3.1).fract(),
-                );
+            let ts = setup(tex, cam, 0.0, &u, &mut reg);
+            for i in 0..200u32 {
+                let (x, y) = ((i * 7) % 16, (i * 3) % 16);
+                let depth = 2.0 + 6.0 * (i as f64 / 200.0);
+                let d = quant(&u.depth, depth, &mut reg);
+                let (r0, rx, ry) = ray_terms(cam);
+                let p = cam.eye + (r0 + rx * (x as f64 + 0.5) + ry * (y as f64 + 0.5)) * depth;
                 for extent in [0.01, 0.1, 0.5] {
-                    let want = tex.sample(x, tex.lod(extent, 0.0));
-                    let got = sample(
-                        tex,
-                        coords(tex, x, &u, &mut reg),
-                        lod(tex, extent, 0.0, &u, &mut reg),
-                        &u,
-                        &mut reg,
-                    );
+                    let want = tex.sample(p, tex.lod(extent, 0.0));
+                    let len = quant(&u.depth, extent, &mut reg);
+                    let (uvw, l) = address(tex, &ts, x, y, d, len, &u, &mut reg);
+                    let got = sample(tex, uvw, l, &u, &mut reg);
                     for c in 0..3 {
                         worst[k] = worst[k].max((u.texel.fmt.to_f64(got[c]) - want[c]).abs());
                     }
+                    // The cache sees the texels the filter reads: as many as its taps.
+                    let mut n = 0;
+                    for_each_tap(tex, uvw, l, &u, |_, _, _, _| n += 1);
+                    assert!(n == 4 || n == 8, "{n} taps");
                 }
             }
-            let ov: u64 = reg.iter().map(|(_, _, c)| c.overflows).sum();
-            assert_eq!(ov, 0);
         }
         assert!(worst[0] < 0.02, "baseline texture error {}", worst[0]);
         assert!(
@@ -244,5 +522,63 @@ mod tests {
             worst[1],
             worst[0]
         );
+    }
+
+    /// The ray terms reproduce the camera: eye + d·r(sx, sy) is the point at eye depth d.
+    #[test]
+    fn ray_terms_match_the_camera() {
+        let s = scene();
+        let cam = &s.camera;
+        let (r0, rx, ry) = ray_terms(cam);
+        for (sx, sy, sz) in [(0.5, 0.5, 0.1), (15.5, 3.5, 0.7), (8.0, 8.0, 0.99)] {
+            let want = cam.screen_to_world(DVec3::new(sx, sy, sz));
+            let got = cam.eye + (r0 + rx * sx + ry * sy) * cam.depth_of_sz(sz);
+            assert!(
+                (want - got).length() < 1e-9 * want.length().max(1.0),
+                "{want} {got}"
+            );
+        }
+    }
+
+    /// The medium's words: σ = density·mean, the colour product, and the density-weighted
+    /// mix of two media within a few ulps of the f64 composition.
+    #[test]
+    fn medium_composition_matches_f64() {
+        let mut reg = DatapathRegistry::new();
+        let u = Units::new(&ArchConfig::baseline().datapath, &mut reg).unwrap();
+        let m1 = Material::Translucent {
+            color: DVec3::new(1.0, 0.5, 0.25),
+            density: 1.6,
+            texture: Some(0),
+            opacity: OpacityFrom::Proportional,
+        };
+        let m2 = Material::Translucent {
+            color: DVec3::new(0.2, 0.9, 0.4),
+            density: 0.7,
+            texture: None,
+            opacity: OpacityFrom::Proportional,
+        };
+        let t = [0.8, 0.3, 0.55];
+        let (s1, c1) = m1.medium_of_texel(Some(t));
+        let (s2, c2) = m2.medium_of_texel(None);
+        let want_s = (s1 + s2) / std::f64::consts::LN_2;
+        let want_c = (c1 * s1 + c2 * s2) / (s1 + s2);
+        let k1 = medium_const(&m1, &u, &mut reg).unwrap();
+        let k2 = medium_const(&m2, &u, &mut reg).unwrap();
+        let tw = t.map(|v| quant(&u.texel, v, &mut reg));
+        let mut mix = Mix::default();
+        let (a, ca) = medium(&k1, Some(tw), &u, &mut reg);
+        mix_add(&mut mix, a, ca, &u, &mut reg);
+        let (b, cb) = medium(&k2, None, &u, &mut reg);
+        mix_add(&mut mix, b, cb, &u, &mut reg);
+        let (sw, cw) = mix_resolve(&mix, &u, &mut reg).unwrap();
+        let gs = u.sigma.fmt.to_f64(sw);
+        assert!((gs - want_s).abs() < 2e-3 * want_s, "{gs} vs {want_s}");
+        for k in 0..3 {
+            let g = u.colour.fmt.to_f64(cw[k]);
+            assert!((g - want_c[k]).abs() < 2e-3, "{k}: {g} vs {}", want_c[k]);
+        }
+        assert_eq!(mix_resolve(&Mix::default(), &u, &mut reg), None);
+        assert_eq!(reg.iter().map(|(_, _, c)| c.overflows).sum::<u64>(), 0);
     }
 }
