@@ -29,14 +29,14 @@ fn fixed(s: &Scene, arch: &ArchConfig) -> vv_pipeline::Render {
 /// with the reason in the commit message.
 const BASELINE_40: [(&str, f64, u8); 8] = [
     // (scene, min PSNR dB, max level difference)   measured: PSNR, max
-    ("sphere", 84.5, 1),             // 84.94 dB, 1 (78.92 before the fixed shader, colour 20/18)
-    ("quadrics", 76.7, 1),           // 77.16 dB, 1 (72.64)
-    ("freeform", 49.3, 1),           // 49.75 dB, 1 (49.74)
-    ("cloud", 53.8, 1),              // 54.28 dB, 1 (54.26)
-    ("figure4", 67.2, 1),            // 67.62 dB, 1 (66.95)
+    ("sphere", 84.5, 1), // 84.94 dB, 1 (78.92 before the fixed shader, colour 20/18)
+    ("quadrics", 76.7, 1), // 77.16 dB, 1 (72.64)
+    ("freeform", 49.3, 1), // 49.75 dB, 1 (49.74)
+    ("cloud", 53.8, 1),  // 54.28 dB, 1 (54.26)
+    ("figure4", 67.2, 1), // 67.62 dB, 1 (66.95)
     ("figure4-untextured", 74.1, 1), // 74.53 dB, 1 (71.72)
-    ("fog", 70.0, 2),                // 70.47 dB, 2 (66.19)
-    ("offscreen", 53.6, 3),          // 54.08 dB, 3 (54.06)
+    ("fog", 70.0, 2),    // 70.47 dB, 2 (66.19)
+    ("offscreen", 53.6, 3), // 54.08 dB, 3 (54.06)
 ];
 
 #[test]
