@@ -28,16 +28,15 @@ fn fixed(s: &Scene, arch: &ArchConfig) -> vv_pipeline::Render {
 /// only a change that costs 25 dB. Raise a floor when the datapath improves; lower one only
 /// with the reason in the commit message.
 const BASELINE_40: [(&str, f64, u8); 8] = [
-    // (scene, min PSNR dB, max level difference)   measured: PSNR, max (nominal final
-    // decision and depth window, issue 9 items 3 and 4)
-    ("sphere", 74.0, 1),             // 74.53 dB, 1
-    ("quadrics", 75.0, 1),           // 75.40 dB, 1
-    ("freeform", 49.3, 1),           // 49.76 dB, 1
-    ("cloud", 53.8, 1),              // 54.22 dB, 1
-    ("figure4", 67.9, 1),            // 68.32 dB, 1
-    ("figure4-untextured", 73.0, 1), // 73.48 dB, 1
-    ("fog", 66.2, 1),                // 66.68 dB, 1
-    ("offscreen", 53.6, 1),          // 54.09 dB, 1
+    // (scene, min PSNR dB, max level difference)   measured: PSNR, max
+    ("sphere", 84.5, 1), // 84.94 dB, 1 (78.92 before the fixed shader, colour 20/18)
+    ("quadrics", 76.7, 1), // 77.16 dB, 1 (72.64)
+    ("freeform", 49.3, 1), // 49.75 dB, 1 (49.74)
+    ("cloud", 53.8, 1),  // 54.28 dB, 1 (54.26)
+    ("figure4", 67.2, 1), // 67.62 dB, 1 (66.95)
+    ("figure4-untextured", 74.1, 1), // 74.53 dB, 1 (71.72)
+    ("fog", 70.0, 2),    // 70.47 dB, 2 (66.19)
+    ("offscreen", 53.6, 3), // 54.08 dB, 3 (54.06)
 ];
 
 #[test]

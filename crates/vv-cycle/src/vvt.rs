@@ -20,13 +20,12 @@
 //! | … | body: `items` items ([`Encoder::item`]) |
 
 use crate::msg::{Msg, Work};
-use glam::DVec3;
 use vv_pipeline::functional::{Leaf, Medium};
 
 /// The first eight bytes of every trace.
 pub const MAGIC: [u8; 8] = *b"VVTRACE\x1a";
 /// The format version this build writes and reads.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// Bytes before the header fields (magic, version, flags, header length).
 const PREFIX: usize = 16;
 
@@ -229,20 +228,24 @@ impl<'b> Reader<'b> {
 
 // ---- one encode/decode pair per message type ----
 
-/// A medium: its length word, then σ and colour as f64 bit patterns.
+/// A medium: its length word, σ₂ and the three colour words, all signed raw words.
 pub fn put_medium(out: &mut Vec<u8>, m: &Medium) {
     put_signed(out, m.len);
-    out.extend_from_slice(&m.sigma.to_bits().to_le_bytes());
-    for c in m.colour.to_array() {
-        out.extend_from_slice(&c.to_bits().to_le_bytes());
+    put_signed(out, m.sigma2);
+    for &c in &m.colour {
+        put_signed(out, c);
     }
 }
 
 pub fn get_medium(r: &mut Reader<'_>) -> Result<Medium, TraceError> {
     let len = r.signed()?;
-    let sigma = r.f64()?;
-    let colour = DVec3::new(r.f64()?, r.f64()?, r.f64()?);
-    Ok(Medium { len, sigma, colour })
+    let sigma2 = r.signed()?;
+    let colour = [r.signed()?, r.signed()?, r.signed()?];
+    Ok(Medium {
+        len,
+        sigma2,
+        colour,
+    })
 }
 
 /// A shaded colour: three signed words.
@@ -736,8 +739,8 @@ mod tests {
         let mut textured = Work::new(seg.clone());
         textured.medium = Some(Medium {
             len: -5,
-            sigma: 0.25,
-            colour: DVec3::new(1.0, f64::MIN_POSITIVE, -0.0),
+            sigma2: 1 << 40,
+            colour: [1, i128::MIN, -7],
         });
         vec![
             Item {
