@@ -118,12 +118,8 @@ impl ArchConfig {
 
     /// Reads, parses and validates an arch file.
     pub fn load(path: &Path) -> Result<ArchConfig, SceneError> {
-        let file = path.display().to_string();
-        let src = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: file.clone(),
-            msg: e.to_string(),
-        })?;
-        ArchConfig::parse(&src, &file)
+        let src = vv_scene::input::read_text(path)?;
+        ArchConfig::parse(&src, &path.display().to_string())
     }
 
     /// Parses and validates arch text; `file` names it in errors.

@@ -9,6 +9,7 @@
 pub mod camera;
 pub mod def;
 pub mod frame;
+pub mod input;
 pub mod locate;
 pub mod quadric;
 pub mod texture;
@@ -146,6 +147,35 @@ pub struct Scene {
     pub textures: Vec<Texture>,
 }
 
+impl SceneDef {
+    /// Level-0 sizes (x, y, layers) of the textures an object uses, known without building
+    /// them: a noise texture's `size`, image layers by their headers (an unreadable header
+    /// counts as the largest side allowed). For estimating memory before anything is built.
+    pub fn used_texture_dims(&self, base: &Path) -> Vec<[usize; 3]> {
+        self.textures
+            .iter()
+            .filter(|t| {
+                self.objects.iter().any(|o| {
+                    matches!(&o.material, MaterialDef::Translucent { texture: Some(n), .. } if n == &t.name)
+                })
+            })
+            .map(|t| match &t.source {
+                TextureSource::Noise { size, .. } => size.map(|n| n as usize),
+                TextureSource::Images { files } => {
+                    let side = MAX_TEXTURE_SIDE as usize;
+                    let (w, h) = files
+                        .first()
+                        .and_then(|f| image::image_dimensions(resolve_path(base, f)).ok())
+                        .map_or((side, side), |(w, h)| {
+                            ((w as usize).min(side), (h as usize).min(side))
+                        });
+                    [w, h, files.len()]
+                }
+            })
+            .collect()
+    }
+}
+
 impl Scene {
     /// The image files the scene's textures read (resolved against `base`, the scene file's
     /// folder): inputs no output may overwrite.
@@ -165,10 +195,7 @@ impl Scene {
     /// Reads, parses, validates and resolves a scene file.
     pub fn load(path: &Path) -> Result<Scene, SceneError> {
         let file = path.display().to_string();
-        let src = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: file.clone(),
-            msg: e.to_string(),
-        })?;
+        let src = input::read_text(path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Scene::parse(&src, &file, &base, None)
     }
@@ -189,10 +216,21 @@ impl Scene {
         Scene::from_def(def, base).map_err(|e| locate_error(src, file, e))
     }
 
-    /// Validates and resolves a parsed scene.
+    /// Validates and resolves a parsed scene. Textures no object uses are not built
+    /// ([`Texture::unbuilt`]).
     pub fn from_def(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
         validate::validate(&def)?;
-        validate::resolve(def, base)
+        validate::resolve(def, base, validate::Build::Used)
+    }
+
+    /// Checks scene text as [`Scene::parse`] does, without building any texture (`vvsim
+    /// check`): every rule is applied, image layers are read, no pyramid is made.
+    pub fn check(src: &str, file: &str, base: &Path) -> Result<(), SceneError> {
+        let def = parse_def(src, file)?;
+        validate::validate(&def)
+            .and_then(|()| validate::resolve(def, base, validate::Build::Nothing))
+            .map(|_| ())
+            .map_err(|e| locate_error(src, file, e))
     }
 
     /// Phong colour of an opaque surface point with outward unit normal `n` seen from `eye`.
@@ -273,9 +311,12 @@ pub fn parse_def(src: &str, file: &str) -> Result<SceneDef, SceneError> {
     parse_ron(src, file)
 }
 
-/// Parses RON text into any config type, with RON's position for syntax and type errors and
-/// an unknown field pointed at where it is written (shared by the scene and arch loaders).
+/// Parses RON text into any config type, with RON's position for syntax and type errors,
+/// the field being read there (`field `camera.width``) and a message in our words; an
+/// unknown field is pointed at where it is written. Shared by the scene and arch loaders.
+/// A leading byte-order mark is ignored; excerpts of the text are cut short.
 pub fn parse_ron<T: serde::de::DeserializeOwned>(src: &str, file: &str) -> Result<T, SceneError> {
+    let src = input::strip_bom(src).unwrap_or(src);
     ron::Options::default().from_str::<T>(src).map_err(|e| {
         let (mut line, mut col) = (e.position.line, e.position.col);
         // RON reports an unknown field where it noticed it (often the next key); point at
@@ -285,13 +326,107 @@ pub fn parse_ron<T: serde::de::DeserializeOwned>(src: &str, file: &str) -> Resul
                 (line, col) = pos;
             }
         }
-        SceneError::Parse {
-            file: file.to_string(),
-            line,
-            col,
-            msg: e.code.to_string(),
+        let mut path = locate::path_at(src, line, col);
+        let msg = parse_message(&e.code, src, line, col, &mut path);
+        if path.is_empty() {
+            SceneError::Parse {
+                file: file.to_string(),
+                line,
+                col,
+                msg,
+            }
+        } else {
+            SceneError::Invalid {
+                file: file.to_string(),
+                line,
+                col,
+                field: input::truncate(&locate::path_string(&path)),
+                msg,
+            }
         }
     })
+}
+
+/// A RON error in our words (names quoted, excerpts truncated); `path` is the field being
+/// read, adjusted where the error concerns a field name rather than a value.
+fn parse_message(
+    code: &ron::Error,
+    src: &str,
+    line: usize,
+    col: usize,
+    path: &mut Vec<Seg>,
+) -> String {
+    use ron::Error as E;
+    let t = input::truncate;
+    let list = |names: &[&str]| {
+        names
+            .iter()
+            .map(|n| format!("`{n}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    // The character RON stopped at, and whether a number's digits come just before it.
+    let at: Vec<char> = src
+        .lines()
+        .nth(line.saturating_sub(1))
+        .unwrap_or("")
+        .chars()
+        .collect();
+    let here = at.get(col.saturating_sub(1)).copied();
+    let after_digit = col >= 2 && at.get(col - 2).is_some_and(|c| c.is_ascii_digit());
+    match code {
+        E::NoSuchStructField {
+            expected, found, ..
+        } => {
+            path.push(Seg::Field(found.clone()));
+            format!(
+                "unknown field `{}`; expected one of {}",
+                t(found),
+                list(expected)
+            )
+        }
+        E::MissingStructField { field, .. } => {
+            // The error is at the struct's end: the field being read there is not the one.
+            if let Some(Seg::Field(_)) = path.last() {
+                path.pop();
+            }
+            path.push(Seg::Field(field.to_string()));
+            format!("missing field `{field}`")
+        }
+        E::DuplicateStructField { field, .. } => format!("field `{field}` is given twice"),
+        E::NoSuchEnumVariant {
+            expected, found, ..
+        } => format!(
+            "unknown variant `{}`; expected one of {}",
+            t(found),
+            list(expected)
+        ),
+        E::ExpectedComma if after_digit && matches!(here, Some('.' | 'e' | 'E')) => {
+            "expected an integer, found a number with a fraction or an exponent".into()
+        }
+        E::ExpectedInteger => "expected an integer".into(),
+        E::ExpectedFloat => "expected a number".into(),
+        E::IntegerOutOfBounds => {
+            "integer out of range for this field (see the format's documented bounds)".into()
+        }
+        E::ExpectedComma => "expected a comma or a closing bracket".into(),
+        E::Eof => "unexpected end of file (an unclosed bracket?)".into(),
+        E::TrailingCharacters => "unexpected text after the end of the file's value".into(),
+        E::ExpectedStructLike | E::ExpectedNamedStructLike(_) if line == 1 && col == 1 => {
+            "expected `(` opening the file's value".into()
+        }
+        E::ExpectedDifferentStructName { found, .. } => {
+            format!("expected `(`, found the name `{}`", t(found))
+        }
+        E::Message(m) => {
+            // A list's length error comes at its end: the field is the list, not an element.
+            if m.starts_with("expected ") && matches!(path.last(), Some(Seg::Index(_))) {
+                path.pop();
+            }
+            t(m)
+        }
+        other => t(&other.to_string()),
+    }
 }
 
 /// Line and column of the last `key:` before (line, col), outside comments and strings.
@@ -325,8 +460,8 @@ pub fn locate_error(src: &str, file: &str, e: Invalid) -> SceneError {
         file: file.to_string(),
         line,
         col,
-        field: locate::path_string(&e.path),
-        msg: e.msg,
+        field: input::truncate(&locate::path_string(&e.path)),
+        msg: input::truncate(&e.msg),
     }
 }
 

@@ -53,12 +53,11 @@ fn current_path(stack: &[Frame]) -> Vec<Seg> {
     out
 }
 
-/// Line and column (1-based) where `path` starts in `src`, or of its longest prefix found.
-pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
-    let chars: Vec<char> = src.chars().collect();
+/// Line and column (1-based) of every char of `chars`.
+fn positions(chars: &[char]) -> Vec<(usize, usize)> {
     let mut line_of = Vec::with_capacity(chars.len());
     let (mut line, mut col) = (1usize, 1usize);
-    for &c in &chars {
+    for &c in chars {
         line_of.push((line, col));
         if c == '\n' {
             line += 1;
@@ -67,18 +66,46 @@ pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
             col += 1;
         }
     }
+    line_of
+}
+
+/// Line and column (1-based) where `path` starts in `src`, or of its longest prefix found.
+pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
+    let chars: Vec<char> = src.chars().collect();
+    let line_of = positions(&chars);
     let mut best: Option<(usize, (usize, usize))> = None;
-    let consider = |p: &[Seg], at: usize, best: &mut Option<(usize, (usize, usize))>| {
+    scan(&chars, chars.len(), |p, at| {
         if p.len() <= path.len() && p == &path[..p.len()] {
             let better = best.is_none_or(|(n, _)| p.len() > n);
             if better {
-                *best = Some((p.len(), line_of[at]));
+                best = Some((p.len(), line_of[at]));
             }
         }
-    };
+    });
+    best.map(|(_, pos)| pos)
+}
+
+/// The field path being read at (line, col) of `src` (1-based): the keys and list indices
+/// of every open bracket before that point, with the key of the innermost struct when its
+/// value has started. Used to name the field of a parser error, which RON reports by
+/// position only. On text that does not parse it is a best effort.
+pub fn path_at(src: &str, line: usize, col: usize) -> Vec<Seg> {
+    let chars: Vec<char> = src.chars().collect();
+    let line_of = positions(&chars);
+    let stop = line_of
+        .iter()
+        .position(|&p| p >= (line, col))
+        .unwrap_or(chars.len());
+    let stack = scan(&chars, stop, |_, _| {});
+    current_path(&stack)
+}
+
+/// Walks `chars[..stop]`, calling `consider(path, index)` where a key or list element
+/// starts; returns the bracket stack at `stop`.
+fn scan(chars: &[char], stop: usize, mut consider: impl FnMut(&[Seg], usize)) -> Vec<Frame> {
     let mut stack: Vec<Frame> = Vec::new();
     let mut i = 0;
-    let n = chars.len();
+    let n = stop.min(chars.len());
     // Position of the first significant char of the current list element, if not yet seen.
     let mut pending_elem = false;
     while i < n {
@@ -104,7 +131,7 @@ pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
         if pending_elem {
             pending_elem = false;
             if c != ']' {
-                consider(&current_path(&stack), i, &mut best);
+                consider(&current_path(&stack), i);
             }
         }
         match c {
@@ -160,7 +187,7 @@ pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
                 if is_key {
                     if let Some(Frame::Paren { key }) = stack.last_mut() {
                         *key = Some(word);
-                        consider(&current_path(&stack), start, &mut best);
+                        consider(&current_path(&stack), start);
                     }
                     i = j + 1;
                 }
@@ -168,7 +195,7 @@ pub fn locate(src: &str, path: &[Seg]) -> Option<(usize, usize)> {
             _ => i += 1,
         }
     }
-    best.map(|(_, pos)| pos)
+    stack
 }
 
 #[cfg(test)]

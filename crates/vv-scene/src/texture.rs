@@ -80,6 +80,59 @@ impl Texture {
             let next = levels.last().unwrap().halved();
             levels.push(next);
         }
+        Texture::with_levels(name, tex_to_world, parameterization, filter, levels)
+    }
+
+    /// A texture that is never sampled (no object uses it, or the scene is only checked):
+    /// its pyramid's sizes, so that texture memory is laid out as if it were built, and no
+    /// texel (`levels[k].texels` is empty). Sampling it would panic; nothing does.
+    pub fn unbuilt(
+        name: String,
+        tex_to_world: DMat4,
+        parameterization: Parameterization,
+        filter: Filter,
+        dims: [usize; 3],
+    ) -> Texture {
+        let mut levels = vec![Level {
+            dims,
+            texels: Vec::new(),
+        }];
+        while levels.last().unwrap().dims.iter().any(|&n| n > 1) {
+            let d = levels.last().unwrap().dims.map(|n| (n / 2).max(1));
+            levels.push(Level {
+                dims: d,
+                texels: Vec::new(),
+            });
+        }
+        Texture::with_levels(name, tex_to_world, parameterization, filter, levels)
+    }
+
+    /// Whether the texels are there (see [`Texture::unbuilt`]).
+    pub fn is_built(&self) -> bool {
+        !self.levels[0].texels.is_empty()
+    }
+
+    /// Bytes of a pyramid built from a level 0 of `dims` texels (12 bytes a texel).
+    pub fn pyramid_bytes(dims: [usize; 3]) -> u64 {
+        let mut d = dims;
+        let mut n = 0u64;
+        loop {
+            n += (d[0] * d[1] * d[2]) as u64;
+            if d.iter().all(|&k| k <= 1) {
+                break;
+            }
+            d = d.map(|k| (k / 2).max(1));
+        }
+        n * std::mem::size_of::<[f32; 3]>() as u64
+    }
+
+    fn with_levels(
+        name: String,
+        tex_to_world: DMat4,
+        parameterization: Parameterization,
+        filter: Filter,
+        levels: Vec<Level>,
+    ) -> Texture {
         // The texture cube [−1, 1]³ spans 2·|column| world units along each axis.
         let d = levels[0].dims;
         let span = |axis: DVec3, n: usize| 2.0 * axis.length() / n as f64;
@@ -216,13 +269,11 @@ pub fn noise_level(seed: u64, size: [usize; 3], octaves: u32, cells: u32) -> Lev
                 let mut total = 0.0;
                 for o in 0..octaves {
                     let c = (cells as u64) << o;
-                    let p = [x, y, z]
-                        .iter()
-                        .zip(size)
-                        .map(|(&i, n)| (i as f64 + 0.5) / n as f64 * c as f64)
-                        .collect::<Vec<_>>();
-                    let i0 = p.iter().map(|v| v.floor() as u64).collect::<Vec<_>>();
-                    let t = p.iter().map(|v| smooth(v - v.floor())).collect::<Vec<_>>();
+                    let xyz = [x, y, z];
+                    let p: [f64; 3] =
+                        std::array::from_fn(|a| (xyz[a] as f64 + 0.5) / size[a] as f64 * c as f64);
+                    let i0 = p.map(|v| v.floor() as u64);
+                    let t = p.map(|v| smooth(v - v.floor()));
                     let mut acc = 0.0;
                     for corner in 0..8u64 {
                         let mut w = 1.0;

@@ -324,6 +324,28 @@ pub(crate) fn validate(def: &SceneDef) -> Result<(), Invalid> {
     })
 }
 
+/// Opens a layer image: at most the input limit in bytes and [`MAX_TEXTURE_SIDE`] texels a
+/// side by its header, checked before it is decoded (a small file cannot claim a huge
+/// image and take the memory).
+fn open_layer(path: &Path) -> Result<image::DynamicImage, String> {
+    let limit = crate::input::input_limit();
+    let len = std::fs::metadata(path).map_err(|e| e.to_string())?.len();
+    if len > limit {
+        return Err(format!(
+            "{len} bytes, larger than the input limit of {limit} bytes (--max-input-mb raises it)"
+        ));
+    }
+    let mut r = image::ImageReader::open(path)
+        .and_then(|r| r.with_guessed_format())
+        .map_err(|e| e.to_string())?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_TEXTURE_SIDE);
+    limits.max_image_height = Some(MAX_TEXTURE_SIDE);
+    limits.max_alloc = Some(256 << 20);
+    r.limits(limits);
+    r.decode().map_err(|e| e.to_string())
+}
+
 fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid> {
     let mut dims = None;
     let mut texels = Vec::new();
@@ -335,13 +357,13 @@ fn load_layers(c: &Ctx, base: &Path, files: &[String]) -> Result<Level, Invalid>
             p.push(Seg::Index(i));
             Err(Invalid { path: p, msg })
         };
-        let img = match image::open(&path) {
+        let img = match open_layer(&path) {
             Ok(img) => img.to_rgb32f(),
             Err(e) => {
                 return fail(format!(
                     "cannot read image {}: {}",
                     path.display().to_string().escape_debug(),
-                    e.to_string().escape_debug()
+                    crate::input::truncate(&e).escape_debug()
                 ))
             }
         };
@@ -424,7 +446,16 @@ fn perturbation(
     })
 }
 
-pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
+/// Which textures [`resolve`] builds (their MIP pyramids and, for noise, their texels).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Build {
+    /// Those an object uses; the others are [`Texture::unbuilt`] (never sampled).
+    Used,
+    /// None (`vvsim check`): image layers are still read, to check them.
+    Nothing,
+}
+
+pub(crate) fn resolve(def: SceneDef, base: &Path, build: Build) -> Result<Scene, Invalid> {
     let camera = Camera::new(&def.camera).map_err(|e| {
         let crate::camera::CameraError::Degenerate(m) = e;
         Invalid {
@@ -441,23 +472,38 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
                 Seg::Field("source".into()),
             ],
         };
+        let used = build == Build::Used
+            && def.objects.iter().any(|o| {
+                matches!(&o.material, MaterialDef::Translucent { texture: Some(n), .. } if n == &t.name)
+            });
         let level = match &t.source {
+            TextureSource::Noise { size, .. } if !used => Err(size.map(|n| n as usize)),
             TextureSource::Noise {
                 seed,
                 size,
                 octaves,
                 cells,
-            } => noise_level(*seed, size.map(|n| n as usize), *octaves, *cells),
-            TextureSource::Images { files } => load_layers(&c, base, files)?,
+            } => Ok(noise_level(
+                *seed,
+                size.map(|n| n as usize),
+                *octaves,
+                *cells,
+            )),
+            TextureSource::Images { files } => {
+                let l = load_layers(&c, base, files)?;
+                if used {
+                    Ok(l)
+                } else {
+                    Err(l.dims)
+                }
+            }
         };
         c.path.clear();
-        let tex = Texture::new(
-            t.name.clone(),
-            transform_matrix(&t.transform),
-            t.parameterization,
-            t.filter,
-            level,
-        );
+        let (m, name) = (transform_matrix(&t.transform), t.name.clone());
+        let tex = match level {
+            Ok(level) => Texture::new(name, m, t.parameterization, t.filter, level),
+            Err(dims) => Texture::unbuilt(name, m, t.parameterization, t.filter, dims),
+        };
         // A scale such as 1e-300 or 1e300 leaves no usable inverse or texel size in f64; the
         // samples would be NaN.
         let usable =
@@ -500,7 +546,13 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
                 p
             };
             let m = transform_matrix(&o.transform);
-            let base = resolved_quadric(&o.shape, &m, at(&[Seg::Field("transform".into())]))?;
+            // Blame the transform only if the file has one; else the shape's own sizes.
+            let blame = if o.transform == TransformDef::default() {
+                "shape"
+            } else {
+                "transform"
+            };
+            let base = resolved_quadric(&o.shape, &m, at(&[Seg::Field(blame.into())]))?;
             let material = match &o.material {
                 MaterialDef::Opaque {
                     color,
@@ -538,10 +590,15 @@ pub(crate) fn resolve(def: SceneDef, base: &Path) -> Result<Scene, Invalid> {
                         .iter()
                         .enumerate()
                         .map(|(k, p)| {
+                            let blame = if p.transform == TransformDef::default() {
+                                "shape"
+                            } else {
+                                "transform"
+                            };
                             let tail = [
                                 Seg::Field("perturbations".into()),
                                 Seg::Index(k),
-                                Seg::Field("transform".into()),
+                                Seg::Field(blame.into()),
                             ];
                             perturbation(&m, p, at(&tail))
                         })

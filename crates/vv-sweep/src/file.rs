@@ -274,11 +274,7 @@ pub const SPECIAL_PATHS: [&str; 4] = ["scene", "width", "height", "size"];
 impl Sweep {
     /// Reads, parses and validates a sweep file.
     pub fn load(path: &Path) -> Result<Sweep, SceneError> {
-        let file = path.display().to_string();
-        let src = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
-            file: file.clone(),
-            msg: e.to_string(),
-        })?;
+        let src = vv_scene::input::read_text(path)?;
         Sweep::parse(&src, path)
     }
 

@@ -2,7 +2,7 @@
 
 use crate::io::{guard_output, write_atomic};
 use crate::load::{
-    fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
+    fixed_arch, golden_config, input_files, load_arch, load_scene, Models, DEFAULT_SCENE_NAME,
 };
 use crate::{fail, ArchArgs, Fail, GoldenArgs, Model, SceneArgs};
 use serde::Serialize;
@@ -35,7 +35,13 @@ pub(crate) fn render(
     }
     let (arch, arch_name) = load_arch(arch_args)?;
     let overrides = arch_args.set.as_slice();
-    let scene = load_scene(args)?;
+    let models = Models {
+        cycle: false,
+        fixed: model == Model::Fixed,
+        float: model == Model::Float,
+        truth: model == Model::Truth,
+    };
+    let scene = load_scene(args, &arch, models)?;
     // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
     let files = input_files(args, arch_args, &scene);
     let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();

@@ -4,7 +4,8 @@
 use crate::failure::check_bit_exact;
 use crate::io::{check_writable, guard_output, write_atomic, write_cost_map, write_heatmap};
 use crate::load::{
-    fixed_arch, golden_config, input_files, load_arch, load_scene, DEFAULT_SCENE_NAME,
+    fixed_arch, golden_config, input_files, load_arch, load_scene, warn_naive_ticking, Models,
+    DEFAULT_SCENE_NAME,
 };
 use crate::report::markdown;
 use crate::simulate::{simulate, PointInputs, Truth};
@@ -23,7 +24,14 @@ pub(crate) fn run(
     g: &GoldenArgs,
 ) -> Result<(), Fail> {
     let (arch, arch_name) = load_arch(arch_args)?;
-    let scene = load_scene(args)?;
+    let models = Models {
+        cycle: true,
+        fixed: true,
+        float: true,
+        truth: !no_truth,
+    };
+    let scene = load_scene(args, &arch, models)?;
+    warn_naive_ticking(&arch);
     let cfg = golden_config(arch.algorithm, g)?;
     let arch = fixed_arch(&arch, cfg)?;
     // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
@@ -44,6 +52,12 @@ pub(crate) fn run(
     // removed again when a check fails.
     let created = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
+    if created {
+        // Removed by the Ctrl-C handler if it is still empty.
+        vv_scene::frame::pending()
+            .created_dirs
+            .push(out.to_path_buf());
+    }
     let checked = outputs.iter().try_for_each(|f| {
         let p = out.join(f);
         guard_output(&p, &inputs)?;

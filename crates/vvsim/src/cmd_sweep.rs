@@ -231,8 +231,7 @@ fn run_point(ctx: &Ctx<'_>, p: &Point) -> Result<Outcome, Fail> {
             .base_arch
             .with_overrides(&p.sets[s.file.base.set.len()..])?;
         let path = s.resolve(&p.scene);
-        let text =
-            std::fs::read_to_string(&path).map_err(|e| fail(format!("{}: {e}", path.display())))?;
+        let text = vv_scene::input::read_text(&path)?;
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let scene = vv_scene::Scene::parse(
             &text,

@@ -7,6 +7,7 @@
 //! | 3 | the simulated hardware deadlocked (the watchdog's diagnosis) |
 //! | 4 | a model bug: the engine refused a configuration that had been validated, a unit misused a link, or the cycle model's image is not bit exact with the bit-true functional model's |
 //! | 5 | `vvsim sweep`: some points failed (each recorded with its own code; `cmd_sweep::EXIT_POINTS_FAILED`) |
+//! | 130 | interrupted (Ctrl-C, SIGINT): every output already written is complete, none is half-written, no temporary file is left |
 
 use vv_scene::Frame;
 use vv_sim::SimError;
@@ -17,6 +18,29 @@ pub(crate) const EXIT_BAD_INPUT: u8 = 2;
 pub(crate) const EXIT_DEADLOCK: u8 = 3;
 /// A bug in the models, not in the input.
 pub(crate) const EXIT_MODEL_BUG: u8 = 4;
+
+/// Interrupted by Ctrl-C (SIGINT), as shells report it (128 + 2).
+pub(crate) const EXIT_INTERRUPTED: u8 = 130;
+
+/// Installs the Ctrl-C (SIGINT) handler: it waits for an atomic write in progress to finish
+/// (it takes `vv_scene::frame::PENDING`, which every atomic write holds from its temporary
+/// file to its rename), removes the temporary files of trace files being written and the
+/// still-empty folders this run created, says so on stderr and exits with 130. The models
+/// are not asked to stop: nothing they hold needs saving, and every output is either
+/// complete (renamed into place) or absent.
+pub(crate) fn install_interrupt_handler() {
+    let _ = ctrlc::set_handler(|| {
+        let g = vv_scene::frame::pending();
+        for t in &g.tmp_files {
+            let _ = std::fs::remove_file(t);
+        }
+        for d in g.created_dirs.iter().rev() {
+            let _ = std::fs::remove_dir(d); // only if still empty
+        }
+        eprintln!("error: interrupted (Ctrl-C): outputs already written are complete, none is half-written");
+        std::process::exit(EXIT_INTERRUPTED.into());
+    });
+}
 
 /// A user-facing failure: one line and an exit code.
 #[derive(Debug)]

@@ -59,12 +59,10 @@ pub(crate) fn check_writable(path: &Path) -> Result<(), Fail> {
 /// Writes text atomically: a temporary sibling, then a rename; the temporary file does not
 /// outlive a failure.
 pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<(), Fail> {
-    let tmp = vv_scene::frame::tmp_path(path);
-    let done = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
-    done.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(format!("{}: {e}", path.display()))
+    vv_scene::frame::write_atomic_with(path, |tmp| {
+        std::fs::write(tmp, text).map_err(|e| e.to_string())
     })
+    .map_err(fail)
 }
 
 pub(crate) fn read_png(p: &Path) -> Result<image::RgbImage, Fail> {
@@ -93,15 +91,11 @@ pub(crate) fn write_heatmap(path: &Path, a: &[u8], b: &[u8], w: u32, h: u32) -> 
 
 /// Saves a PNG atomically; the temporary file does not outlive a failure.
 fn save_png(img: &image::RgbImage, path: &Path) -> Result<(), Fail> {
-    let tmp = vv_scene::frame::tmp_path(path);
-    let done = img
-        .save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())
-        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
-    done.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        fail(format!("{}: {e}", path.display()))
+    vv_scene::frame::write_atomic_with(path, |tmp| {
+        img.save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(|e| e.to_string())
     })
+    .map_err(fail)
 }
 
 /// Per-pixel cost (node visits at pixel level) as a heatmap, black → red → yellow → white at

@@ -13,8 +13,14 @@ pub(crate) const DEFAULT_SCENE_NAME: &str = "<built-in figure4.ron>";
 /// The built-in default architecture.
 const DEFAULT_ARCH_NAME: &str = "<built-in baseline.ron>";
 
-/// The scene: the file given, or the built-in one, at the size the flags say.
-pub(crate) fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
+/// The scene: the file given, or the built-in one, at the size the flags say. Before any
+/// texture or model memory is allocated, the run's memory is estimated for `models` on
+/// `arch` and refused over the budget (`--memory-limit`).
+pub(crate) fn load_scene(
+    args: &SceneArgs,
+    arch: &ArchConfig,
+    models: Models,
+) -> Result<Scene, Fail> {
     let size = match (args.width, args.height) {
         (None, None) => None,
         (w, h) => {
@@ -33,7 +39,7 @@ pub(crate) fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
     };
     let (src, name, base) = match &args.scene {
         Some(p) => (
-            std::fs::read_to_string(p).map_err(|e| fail(format!("{}: {e}", p.display())))?,
+            vv_scene::input::read_text(p)?,
             p.display().to_string(),
             p.parent().map(Path::to_path_buf).unwrap_or_default(),
         ),
@@ -43,26 +49,24 @@ pub(crate) fn load_scene(args: &SceneArgs) -> Result<Scene, Fail> {
             PathBuf::new(),
         ),
     };
+    let mut def = vv_scene::parse_def(&src, &name)?;
     // Resolve a one-sided override against the file's own size.
-    let size = match size {
-        None => None,
-        Some((w, h)) => {
-            let def = vv_scene::parse_def(&src, &name)?;
-            Some((
-                w.unwrap_or(def.camera.width),
-                h.unwrap_or(def.camera.height),
-            ))
-        }
-    };
+    let size = size.map(|(w, h)| {
+        (
+            w.unwrap_or(def.camera.width),
+            h.unwrap_or(def.camera.height),
+        )
+    });
+    if let Some((w, h)) = size {
+        (def.camera.width, def.camera.height) = (w, h);
+    }
+    // A size out of range is the validation's message (located), not an estimate.
+    let sized = (1..=vv_scene::MAX_RESOLUTION).contains(&def.camera.width)
+        && (1..=vv_scene::MAX_RESOLUTION).contains(&def.camera.height);
+    if sized {
+        check_memory(&def, &base, arch, models)?;
+    }
     Ok(Scene::parse(&src, &name, &base, size)?)
-}
-
-/// Whether a config text is an arch file (it has a `datapath:` key outside comments).
-pub(crate) fn looks_like_arch(src: &str) -> bool {
-    src.lines().any(|l| {
-        let code = l.split("//").next().unwrap_or("");
-        code.trim_start().starts_with("datapath:") || code.contains("(datapath:")
-    })
 }
 
 /// The architecture: the file given, or the built-in baseline, with the `--set` overrides
@@ -134,4 +138,161 @@ pub(crate) fn input_files(args: &SceneArgs, arch: &ArchArgs, scene: &Scene) -> V
         .unwrap_or_default();
     v.extend(scene.layer_files(&base));
     v
+}
+
+/// The memory budget of this process's runs, bytes (`--memory-limit`; `None`: no limit).
+static MEMORY_LIMIT: std::sync::Mutex<Option<Option<u64>>> = std::sync::Mutex::new(None);
+
+/// Sets the memory budget from `--memory-limit` (`None`: the default).
+pub(crate) fn set_memory_limit(arg: Option<&str>) -> Result<(), Fail> {
+    let v = match arg {
+        None => default_memory_limit(),
+        Some(s) => parse_size(s).ok_or_else(|| {
+            fail(format!(
+                "--memory-limit {s}: expected a size such as 512M, 4G or 1.5G (bytes without a suffix), or `off`"
+            ))
+        })?,
+    };
+    *MEMORY_LIMIT.lock().unwrap_or_else(|e| e.into_inner()) = Some(v);
+    Ok(())
+}
+
+fn memory_limit() -> Option<u64> {
+    let set = *MEMORY_LIMIT.lock().unwrap_or_else(|e| e.into_inner());
+    set.unwrap_or_else(default_memory_limit)
+}
+
+/// `512M`, `4G`, `1.5G`, `100000` (bytes), `off` (no limit: `Some(None)`).
+pub(crate) fn parse_size(s: &str) -> Option<Option<u64>> {
+    let t = s.trim();
+    if t.eq_ignore_ascii_case("off") || t.eq_ignore_ascii_case("none") {
+        return Some(None);
+    }
+    let (num, mult) = match t.char_indices().last()? {
+        (i, 'k' | 'K') => (&t[..i], 1u64 << 10),
+        (i, 'm' | 'M') => (&t[..i], 1 << 20),
+        (i, 'g' | 'G') => (&t[..i], 1 << 30),
+        (i, 't' | 'T') => (&t[..i], 1 << 40),
+        _ => (t, 1),
+    };
+    let v: f64 = num.trim().parse().ok()?;
+    (v.is_finite() && v > 0.0 && v * (mult as f64) < 1.8e19).then(|| Some((v * mult as f64) as u64))
+}
+
+/// The default budget: half the machine's memory (`MemTotal` of /proc/meminfo), and at most
+/// three quarters of the address-space limit (`ulimit -v`) when one is set; no limit when
+/// neither can be read.
+pub(crate) fn default_memory_limit() -> Option<u64> {
+    let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines()
+            .find(|l| l.starts_with("MemTotal:"))
+            .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+            .map(|kb| kb * 1024 / 2)
+    });
+    let rlimit = std::fs::read_to_string("/proc/self/limits")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find(|l| l.starts_with("Max address space"))
+                .and_then(|l| l.split_whitespace().nth(3)?.parse::<u64>().ok())
+                .map(|b| b / 4 * 3)
+        });
+    match (total, rlimit) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// Which models a command runs (for the memory estimate).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Models {
+    pub(crate) cycle: bool,
+    pub(crate) fixed: bool,
+    pub(crate) float: bool,
+    pub(crate) truth: bool,
+}
+
+/// Bytes per pixel of each model's working memory at its peak, and of the images a run keeps
+/// while the next model runs. Measured peak resident memory (`/usr/bin/time -f %M`) over
+/// 256² to 1024² pixels, 1 to 8 pipelines, then about a fifth added (docs/RELIABILITY.md).
+const BPP_CYCLE_BASE: u64 = 40;
+const BPP_CYCLE_PER_PIPELINE: u64 = 95;
+const BPP_FIXED: u64 = 140;
+const BPP_FLOAT: u64 = 100;
+const BPP_TRUTH: u64 = 60;
+const BPP_KEPT_IMAGE: u64 = 28;
+/// Memory of the program itself, its tables and small buffers.
+const FIXED_OVERHEAD: u64 = 32 << 20;
+
+/// An estimate, in bytes, of the peak memory of running `models` on this scene and
+/// architecture: each model's per-pixel working memory (the cycle model's grows with the
+/// pipelines: each has its accumulator state, done flags and frame-buffer tiles of the whole
+/// frame), the images kept between models, the MIP pyramids of the used textures (twice:
+/// the scene's and the fixed-point copy) and the program.
+pub(crate) fn memory_estimate(
+    def: &vv_scene::SceneDef,
+    base: &Path,
+    arch: &ArchConfig,
+    m: Models,
+) -> u64 {
+    let px = def.camera.width as u64 * def.camera.height as u64;
+    let p = arch.cycle.pipelines as u64;
+    let phases = [
+        (m.cycle, BPP_CYCLE_BASE + BPP_CYCLE_PER_PIPELINE * p),
+        (m.fixed, BPP_FIXED),
+        (m.float, BPP_FLOAT),
+        (m.truth, BPP_TRUTH),
+    ];
+    let peak = phases
+        .iter()
+        .filter(|x| x.0)
+        .map(|x| x.1)
+        .max()
+        .unwrap_or(0);
+    let kept = phases.iter().filter(|x| x.0).count() as u64 * BPP_KEPT_IMAGE;
+    let textures: u64 = def
+        .used_texture_dims(base)
+        .into_iter()
+        .map(|d| 2 * vv_scene::Texture::pyramid_bytes(d))
+        .sum();
+    px.saturating_mul(peak + kept)
+        .saturating_add(textures)
+        .saturating_add(FIXED_OVERHEAD)
+}
+
+/// Refuses (exit 2, with the estimate) a run whose estimated memory exceeds the budget.
+pub(crate) fn check_memory(
+    def: &vv_scene::SceneDef,
+    base: &Path,
+    arch: &ArchConfig,
+    m: Models,
+) -> Result<(), Fail> {
+    let Some(limit) = memory_limit() else {
+        return Ok(());
+    };
+    let need = memory_estimate(def, base, arch, m);
+    if need > limit {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+        return Err(fail(format!(
+            "this run would need about {:.2} GiB of memory ({}×{} pixels, {} pipeline(s)), over the budget of {:.2} GiB; make the image smaller (--width/--height), use fewer pipelines, or raise the budget with --memory-limit (e.g. --memory-limit {:.0}G)",
+            gib(need),
+            def.camera.width,
+            def.camera.height,
+            arch.cycle.pipelines,
+            gib(limit),
+            gib(need).ceil() + 1.0
+        )));
+    }
+    Ok(())
+}
+
+/// Naive ticking (`cycle.skips.smart_ticking=false`) is a debugging mode: the same cycles,
+/// statistics and image, at a host time that grows with units × cycles (a configuration that
+/// takes 0.06 s smart can take minutes). Said on stderr whenever a run uses it.
+pub(crate) fn warn_naive_ticking(arch: &ArchConfig) {
+    if !arch.cycle.skips.smart_ticking {
+        eprintln!(
+            "warning: cycle.skips.smart_ticking is false: naive ticking is a debugging mode (same cycles and image, every unit ticked every cycle: far slower; Ctrl-C stops the run)"
+        );
+    }
 }

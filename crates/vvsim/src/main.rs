@@ -31,6 +31,14 @@ use failure::{fail, Fail};
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
+    /// Largest input file read (scene, architecture, sweep file, texture layer), MiB.
+    #[arg(long, global = true, value_name = "MIB", default_value_t = 16)]
+    max_input_mb: u64,
+    /// Memory budget of a run: a size such as 512M, 4G or 1.5G, or `off`. A run whose
+    /// estimated memory exceeds it is refused (exit 2) before anything is allocated. Default:
+    /// half the machine's memory, at most 3/4 of `ulimit -v` (docs/RELIABILITY.md).
+    #[arg(long, global = true, value_name = "SIZE")]
+    memory_limit: Option<String>,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -110,12 +118,17 @@ enum Cmd {
         golden: GoldenArgs,
     },
     /// Validate a scene or arch file: exit 0 when usable, 2 with a located message when not.
-    /// A file is taken as an arch file with --arch, or when it has a `datapath:` key.
+    /// A file is taken as an arch file with --arch, as a scene with --scene-file; else it is
+    /// parsed as both and judged by the one that parses (or, when neither does, gets
+    /// further). Builds no texture.
     Check {
         file: PathBuf,
         /// Validate FILE as an architecture file.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "scene_file")]
         arch: bool,
+        /// Validate FILE as a scene.
+        #[arg(long)]
+        scene_file: bool,
         /// Override one field of the architecture file by its dotted path before validating
         /// it, e.g. `cycle.pipelines=2` (repeatable).
         #[arg(long = "set", value_name = "PATH=VALUE")]
@@ -191,22 +204,58 @@ enum Cmd {
     },
 }
 
+/// Longest error line printed, characters (a message quoting a huge input is cut).
+const MAX_ERROR_LINE: usize = 2000;
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
-            let _ = e.print();
-            return ExitCode::from(code);
+            if !e.use_stderr() {
+                let _ = e.print(); // --help, --version
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("{}", usage_error(&e.render().to_string()));
+            return ExitCode::from(failure::EXIT_BAD_INPUT);
         }
     };
-    match dispatch(cli.cmd) {
+    failure::install_interrupt_handler();
+    vv_scene::input::set_input_limit(cli.max_input_mb.saturating_mul(1 << 20));
+    let result =
+        load::set_memory_limit(cli.memory_limit.as_deref()).and_then(|()| dispatch(cli.cmd));
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(Fail { msg, code }) => {
-            eprintln!("error: {}", msg.lines().collect::<Vec<_>>().join(" "));
+            let line = msg.lines().collect::<Vec<_>>().join(" ");
+            let line = match line.char_indices().nth(MAX_ERROR_LINE) {
+                Some((i, _)) => format!("{}… (cut)", &line[..i]),
+                None => line,
+            };
+            eprintln!("error: {line}");
             ExitCode::from(code)
         }
     }
+}
+
+/// A command-line error as clap renders it (error, tip, usage, hint), cut to two lines: the
+/// error and where to read more.
+fn usage_error(rendered: &str) -> String {
+    let first = rendered
+        .lines()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("error: bad command line");
+    let cmd = rendered
+        .lines()
+        .find_map(|l| l.strip_prefix("Usage: "))
+        .map(|u| {
+            u.split_whitespace()
+                .take_while(|w| !w.starts_with('[') && !w.starts_with('<') && !w.starts_with('-'))
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .filter(|c| !c.is_empty())
+        .unwrap_or_else(|| "vvsim".into());
+    format!("{first}\nFor more information, try '{cmd} --help'.")
 }
 
 fn dispatch(cmd: Cmd) -> Result<(), Fail> {
@@ -221,9 +270,17 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
         Cmd::Check {
             file,
             arch,
+            scene_file,
             set,
             scene,
-        } => cmd_check::check(&file, arch, &set, scene.as_deref()),
+        } => {
+            let kind = match (arch, scene_file) {
+                (true, _) => Some(cmd_check::Kind::Arch),
+                (_, true) => Some(cmd_check::Kind::Scene),
+                _ => None,
+            };
+            cmd_check::check(&file, kind, &set, scene.as_deref())
+        }
         Cmd::Compare {
             a,
             b,

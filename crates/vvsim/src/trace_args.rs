@@ -80,6 +80,8 @@ pub(crate) fn run_cycle(
     };
     let open = |p: &Path| -> Result<BufWriter<File>, Fail> {
         let tmp = vv_scene::frame::tmp_path(p);
+        // Removed by the Ctrl-C handler if the run is interrupted.
+        vv_scene::frame::pending().tmp_files.push(tmp.clone());
         File::create(&tmp)
             .map(|f| BufWriter::with_capacity(1 << 20, f))
             .map_err(|e| fail(format!("{}: {e}", p.display())))
@@ -135,6 +137,7 @@ fn settle(
     cap_mb: u64,
 ) -> Result<(), Fail> {
     let tmp = vv_scene::frame::tmp_path(path);
+    vv_scene::frame::pending().tmp_files.retain(|t| t != &tmp);
     let err = |msg: String| {
         let _ = std::fs::remove_file(&tmp);
         Err(fail(format!("{flag} {}: {msg}", path.display())))
