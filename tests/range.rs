@@ -143,17 +143,16 @@ fn check_with_a_scene_prints_the_analysis_and_writes_nothing() {
     let d = tmpdir("range-check");
     let arch = root().join("configs/arch/baseline.ron");
     let sc = root().join("configs/scenes/figure4.ron");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_vvsim"))
-        .args([
-            "check",
-            "--arch",
-            arch.to_str().unwrap(),
-            "--scene",
-            sc.to_str().unwrap(),
-        ])
-        .current_dir(&d)
-        .output()
-        .unwrap();
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_vvsim"));
+    c.args([
+        "check",
+        "--arch",
+        arch.to_str().unwrap(),
+        "--scene",
+        sc.to_str().unwrap(),
+    ])
+    .current_dir(&d);
+    let o = support::output_within(c, support::run_timeout());
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("at 64×64 pixels"), "{out}");

@@ -8,7 +8,7 @@ mod support;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use support::{root, stderr, tmpdir, vvsim};
+use support::{root, stderr, tmpdir, vvsim, Limited};
 
 /// Writes a sweep file `name` into `dir`; `SCENE` in `body` becomes the figure4 scene's path.
 fn sweep_file(dir: &Path, name: &str, body: &str) -> PathBuf {
@@ -155,8 +155,7 @@ fn list_point_shard_and_slurm_agree() {
         .env("SLURM_ARRAY_TASK_ID", "2")
         .env("SLURM_ARRAY_TASK_COUNT", "2")
         .env("SLURM_ARRAY_TASK_MIN", "1")
-        .output()
-        .unwrap();
+        .output_limited();
     assert_eq!(String::from_utf8_lossy(&slurm.stdout), shard2);
     // Zero-based arrays (--array=0-1) select the same shards.
     let slurm0 = Command::new(env!("CARGO_BIN_EXE_vvsim"))
@@ -164,8 +163,7 @@ fn list_point_shard_and_slurm_agree() {
         .env("SLURM_ARRAY_TASK_ID", "1")
         .env("SLURM_ARRAY_TASK_COUNT", "2")
         .env("SLURM_ARRAY_TASK_MIN", "0")
-        .output()
-        .unwrap();
+        .output_limited();
     assert_eq!(String::from_utf8_lossy(&slurm0.stdout), shard2);
     // --point runs exactly that point.
     let out = d.join("one");

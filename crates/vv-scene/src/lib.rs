@@ -386,14 +386,36 @@ fn parse_message(
             )
         }
         E::MissingStructField { field, .. } => {
-            // The error is at the struct's end: the field being read there is not the one.
-            if let Some(Seg::Field(_)) = path.last() {
+            // The error is at the struct's end: a key being read there (no comma after the
+            // last field) is not the missing one.
+            let upto: String = src
+                .lines()
+                .take(line)
+                .enumerate()
+                .map(|(i, l)| {
+                    if i + 1 == line {
+                        l.chars().take(col.saturating_sub(1)).collect::<String>()
+                    } else {
+                        format!("{l}\n")
+                    }
+                })
+                .collect();
+            let prev = upto
+                .trim_end_matches(|c: char| c.is_whitespace() || c == ')')
+                .chars()
+                .last();
+            if !matches!(prev, Some(',' | '(')) && matches!(path.last(), Some(Seg::Field(_))) {
                 path.pop();
             }
             path.push(Seg::Field(field.to_string()));
             format!("missing field `{field}`")
         }
-        E::DuplicateStructField { field, .. } => format!("field `{field}` is given twice"),
+        E::DuplicateStructField { field, .. } => {
+            if path.last() != Some(&Seg::Field(field.to_string())) {
+                path.push(Seg::Field(field.to_string()));
+            }
+            format!("field `{field}` is given twice")
+        }
         E::NoSuchEnumVariant {
             expected, found, ..
         } => format!(

@@ -240,10 +240,20 @@ fn main() -> ExitCode {
 /// A command-line error as clap renders it (error, tip, usage, hint), cut to two lines: the
 /// error and where to read more.
 fn usage_error(rendered: &str) -> String {
-    let first = rendered
-        .lines()
-        .find(|l| !l.trim().is_empty())
-        .unwrap_or("error: bad command line");
+    // The error line, with the indented lines that complete it (clap lists missing
+    // arguments below "...were not provided:").
+    let mut lines = rendered.lines().skip_while(|l| l.trim().is_empty());
+    let mut first = lines
+        .next()
+        .unwrap_or("error: bad command line")
+        .to_string();
+    for l in lines {
+        if !l.starts_with(' ') || l.trim().is_empty() || l.trim_start().starts_with("tip:") {
+            break;
+        }
+        first.push(' ');
+        first.push_str(l.trim());
+    }
     let cmd = rendered
         .lines()
         .find_map(|l| l.strip_prefix("Usage: "))
