@@ -72,7 +72,11 @@ fn ctrl_c_exits_130_and_leaves_no_partial_output() {
     std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
     assert_eq!(status.code(), Some(130), "{err}");
     assert!(err.contains("interrupted"), "{err}");
-    assert!(t0.elapsed() < Duration::from_secs(5), "took {:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        t0.elapsed()
+    );
     // Nothing half-written: no temporary file anywhere, no trace, and the folder the run
     // created (still empty) is gone.
     let mut left = Vec::new();
@@ -140,8 +144,16 @@ fn documented_architecture_bounds_are_the_enforced_ones() {
     let base = vv_pipeline::ArchConfig::baseline();
     let ok = |s: &str| base.with_overrides(&[s]).is_ok();
     for (text, at, past) in [
-        ("1..=64 pipelines", "cycle.pipelines=64", "cycle.pipelines=65"),
-        ("power of two in 1..=4096", "cycle.tile_size=4096", "cycle.tile_size=8192"),
+        (
+            "1..=64 pipelines",
+            "cycle.pipelines=64",
+            "cycle.pipelines=65",
+        ),
+        (
+            "power of two in 1..=4096",
+            "cycle.tile_size=4096",
+            "cycle.tile_size=8192",
+        ),
         (
             "in 1..=2^20",
             "cycle.links.done_feedback.latency=1048576",
@@ -175,8 +187,16 @@ fn endless_inputs_are_refused_at_once() {
         let t = Instant::now();
         let o = vvsim(&a);
         assert_eq!(o.status.code(), Some(2), "{a:?}");
-        assert!(support::stderr(&o).contains("input limit"), "{}", support::stderr(&o));
-        assert!(t.elapsed() < Duration::from_secs(5), "{a:?}: {:?}", t.elapsed());
+        assert!(
+            support::stderr(&o).contains("input limit"),
+            "{}",
+            support::stderr(&o)
+        );
+        assert!(
+            t.elapsed() < Duration::from_secs(5),
+            "{a:?}: {:?}",
+            t.elapsed()
+        );
     }
 }
 
@@ -200,5 +220,9 @@ fn unused_textures_are_not_built() {
     assert_eq!(s.textures.len(), 41);
     assert!(s.textures[..40].iter().all(|t| !t.is_built()));
     assert!(s.textures[40].is_built(), "the used texture is built");
-    assert_eq!(s.textures[0].levels.len(), 9, "an unbuilt pyramid keeps its sizes");
+    assert_eq!(
+        s.textures[0].levels.len(),
+        9,
+        "an unbuilt pyramid keeps its sizes"
+    );
 }
