@@ -265,7 +265,7 @@ fn run_case(c: &Case, p: &Prepared, top: &Path) -> Outcome {
             .replace("{L8}", top.join("l8.png").to_str().unwrap())
             .replace("{L3}", top.join("l3.png").to_str().unwrap())
     };
-    let args: Vec<String> = c.args.split_whitespace().map(|a| sub(a)).collect();
+    let args: Vec<String> = c.args.split_whitespace().map(sub).collect();
     let mut cmd = Command::new("sh");
     cmd.arg("-c")
         .arg(format!("ulimit -v {CASE_MEMORY_KIB} && exec \"$0\" \"$@\""))

@@ -176,7 +176,8 @@ pub(crate) fn parse_size(s: &str) -> Option<Option<u64>> {
         _ => (t, 1),
     };
     let v: f64 = num.trim().parse().ok()?;
-    (v.is_finite() && v > 0.0 && v * (mult as f64) < 1.8e19).then(|| Some((v * mult as f64) as u64))
+    (v.is_finite() && v > 0.0 && v * (mult as f64) < 1.8e19)
+        .then_some(Some((v * mult as f64) as u64))
 }
 
 /// The default budget: half the machine's memory (`MemTotal` of /proc/meminfo), and at most
