@@ -297,3 +297,43 @@ pub(crate) fn warn_naive_ticking(arch: &ArchConfig) {
         );
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("512M"), Some(Some(512 << 20)));
+        assert_eq!(parse_size("1.5G"), Some(Some(3 << 29)));
+        assert_eq!(parse_size("100000"), Some(Some(100_000)));
+        assert_eq!(parse_size("off"), Some(None));
+        for bad in ["", "abc", "-1G", "0", "1e30T", "NaN"] {
+            assert_eq!(parse_size(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_estimate_grows_with_pixels_pipelines_and_textures() {
+        let src = include_str!("../../../configs/scenes/figure4.ron");
+        let mut def = vv_scene::parse_def(src, "f").unwrap();
+        let all = Models {
+            cycle: true,
+            fixed: true,
+            float: true,
+            truth: true,
+        };
+        let base = ArchConfig::baseline();
+        let mut wide = base.clone();
+        wide.cycle.pipelines = 8;
+        let p = Path::new(".");
+        let e1 = memory_estimate(&def, p, &base, all);
+        assert!(memory_estimate(&def, p, &wide, all) > e1);
+        (def.camera.width, def.camera.height) = (8192, 8192);
+        let big = memory_estimate(&def, p, &base, all);
+        // The figure: 8192² takes several GiB; the estimate must say so.
+        assert!(big > 8 << 30, "{big}");
+        let textured = def.used_texture_dims(p);
+        assert_eq!(textured.len(), 1, "figure4 has one used texture");
+    }
+}
