@@ -315,7 +315,7 @@ fn bad_sweep_files_are_refused_with_located_messages() {
         (
             r#"(base: (scene: "SCENE", width: 16, height: 16, colour: 1))"#,
             ".ron:1:",
-            "Unexpected field named `colour`",
+            "field `base.colour`: unknown field `colour`",
         ),
         (
             r#"(base: (scene: "SCENE", width: 0, height: 16))"#,
