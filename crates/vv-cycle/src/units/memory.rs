@@ -137,11 +137,19 @@ impl Unit<Msg> for Memory {
         if self.bus_free >= now.saturating_add(1).saturating_mul(rate) {
             ctx.wake_at(self.bus_free / rate);
         }
-        let computing = self
+        // Busy while any answer is still in its latency, including answers queued behind
+        // a refused one: the cycle the last of them becomes ready the outcome turns to
+        // stalled (or starved) though no front changes, so ask to be ticked then too.
+        let last = self
             .returning
             .iter()
-            .any(|q| q.iter().any(|(r, _)| *r > now));
-        outcome(took, computing, refused, false)
+            .flat_map(|q| q.iter().map(|f| f.0))
+            .filter(|&r| r > now)
+            .max();
+        if let Some(r) = last {
+            ctx.wake_at(r);
+        }
+        outcome(took, last.is_some(), refused, false)
     }
 
     fn has_work(&self) -> bool {
