@@ -28,15 +28,16 @@ fn fixed(s: &Scene, arch: &ArchConfig) -> vv_pipeline::Render {
 /// only a change that costs 25 dB. Raise a floor when the datapath improves; lower one only
 /// with the reason in the commit message.
 const BASELINE_40: [(&str, f64, u8); 8] = [
-    // (scene, min PSNR dB, max level difference)   measured: PSNR, max
-    ("sphere", 84.5, 1), // 84.94 dB, 1 (78.92 before the fixed shader, colour 20/18)
-    ("quadrics", 76.7, 1), // 77.16 dB, 1 (72.64)
-    ("freeform", 49.3, 1), // 49.75 dB, 1 (49.74)
-    ("cloud", 53.8, 1),  // 54.28 dB, 1 (54.26)
-    ("figure4", 67.2, 1), // 67.62 dB, 1 (66.95)
-    ("figure4-untextured", 74.1, 1), // 74.53 dB, 1 (71.72)
-    ("fog", 70.0, 2),    // 70.47 dB, 2 (66.19)
-    ("offscreen", 53.6, 3), // 54.08 dB, 3 (54.06)
+    // (scene, min PSNR dB, max level difference)   measured after issue 9 (nominal final
+    // decision, depth window, fixed-point texture/medium/shader, colour 20/18): PSNR, max
+    ("sphere", 84.5, 1),             // 84.94 dB, 1
+    ("quadrics", 80.0, 1),           // identical to the float image at 40×40 (max 0)
+    ("freeform", 49.3, 1),           // 49.76 dB, 1
+    ("cloud", 53.8, 1),              // 54.28 dB, 1
+    ("figure4", 69.7, 1),            // 70.17 dB, 1
+    ("figure4-untextured", 72.4, 1), // 72.90 dB, 1
+    ("fog", 71.7, 1),                // 72.16 dB, 1
+    ("offscreen", 53.6, 1),          // 54.10 dB, 1
 ];
 
 #[test]

@@ -863,8 +863,8 @@ mod tests {
         bad[n - 2] ^= 0x40;
         assert!(matches!(read_header(&bad), Err(TraceError::Corrupted(_))));
         let mut v2 = f.clone();
-        v2[8] = 2;
-        assert_eq!(read_header(&v2).unwrap_err(), TraceError::Version(2));
+        v2[8] = 3;
+        assert_eq!(read_header(&v2).unwrap_err(), TraceError::Version(3));
         assert!(matches!(
             read_header(b"P6 hello world, not a trace"),
             Err(TraceError::NotATrace(_))

@@ -22,6 +22,17 @@ pub const PROBE_SIZE: u32 = 64;
 /// outward saturation keeps the sign test conservative (docs/FIXED_POINT.md).
 pub const BENIGN: &[&str] = &["pert_align"];
 
+/// Whether an overflow of datapath `name` is by design on `arch`: the [`BENIGN`] saturations;
+/// `texcoord` in `Wrap` mode, whose overflow mode is the texture addressing mode (a wrapped
+/// coordinate repeats the texture, as the float model does); and `log2`, the LOD's log2 plus
+/// its bias, which must saturate (validated) and is then clamped to [0, max level], so a
+/// saturated word selects the same level as the exact value.
+pub fn by_design(name: &str, arch: &ArchConfig) -> bool {
+    BENIGN.contains(&name)
+        || name == "log2"
+        || (name == "texcoord" && arch.datapath.texcoord.overflow == vv_fixed::Overflow::Wrap)
+}
+
 /// A datapath that overflowed in the probe.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Finding {
@@ -57,10 +68,10 @@ impl std::fmt::Display for Finding {
 }
 
 /// The findings of a finished render's range analysis.
-pub fn findings(report: &BTreeMap<String, DatapathReport>) -> Vec<Finding> {
+pub fn findings(report: &BTreeMap<String, DatapathReport>, arch: &ArchConfig) -> Vec<Finding> {
     report
         .iter()
-        .filter(|(name, r)| r.counters.overflows > 0 && !BENIGN.contains(&name.as_str()))
+        .filter(|(name, r)| r.counters.overflows > 0 && !by_design(name, arch))
         .map(|(name, r)| Finding {
             datapath: name.clone(),
             needed: r
@@ -87,5 +98,5 @@ pub fn probe_size(w: u32, h: u32) -> (u32, u32) {
 /// Renders `small` (the scene at [`probe_size`]) with the bit-true model and returns its
 /// findings.
 pub fn probe(small: &Scene, arch: &ArchConfig) -> Result<Vec<Finding>, FxError> {
-    Ok(findings(&crate::render(small, arch)?.fixed_point))
+    Ok(findings(&crate::render(small, arch)?.fixed_point, arch))
 }

@@ -67,7 +67,7 @@ proptest! {
         };
         let arch = ArchConfig::baseline();
         let fixed = vv_pipeline::render(&s, &arch).unwrap();
-        let refused = !stability::findings(&fixed.fixed_point).is_empty();
+        let refused = !stability::findings(&fixed.fixed_point, &arch).is_empty();
         let float = vv_ref::render(&s, &arch.algorithm);
         let p = psnr(&float.image.to_rgb8(), &fixed.image.to_rgb8());
         prop_assert!(refused || p >= 40.0, "near {near} far {far} dist {dist}: {p:.2} dB and not refused");
@@ -91,6 +91,9 @@ fn the_window_is_what_keeps_small_near_planes_accurate() {
     let mut narrow = arch.clone();
     narrow.datapath.depth.total_bits = 22; // 2 integer bits: the far plane does not fit
     let s = scene(7.0, 0.4, 0.3, 1.0, 1000.0, [1.2, 0.3, 0.9], 0.0, true).unwrap();
-    let f = stability::findings(&vv_pipeline::render(&s, &narrow).unwrap().fixed_point);
+    let f = stability::findings(
+        &vv_pipeline::render(&s, &narrow).unwrap().fixed_point,
+        &narrow,
+    );
     assert!(f.iter().any(|f| f.datapath == "depth"), "{f:?}");
 }

@@ -136,7 +136,7 @@ fn range_analysis(file: &Path, a: &ArchConfig, set: &[String], scene: &Path) -> 
         sum.wraps
     );
     print!("{}", crate::report::range_table(&r.fixed_point));
-    for f in vv_pipeline::stability::findings(&r.fixed_point) {
+    for f in vv_pipeline::stability::findings(&r.fixed_point, a) {
         println!("\noverflow: {f}");
     }
     Ok(())

@@ -43,11 +43,16 @@ pub(crate) fn run(
         .and_then(|p| p.parent().map(Path::to_path_buf))
         .unwrap_or_default();
     let findings = overflow_findings(&scene, &base, &arch)?;
+    if let (Some(f), false) = (findings.first(), allow_overflow) {
+        // One line: the first finding, and how many more `vvsim check --scene` lists.
+        let more = match findings.len() - 1 {
+            0 => String::new(),
+            n => format!(" (and {n} more datapath(s): vvsim check --arch A --scene S lists them)"),
+        };
+        return Err(fail(format!("refused: {f}{more}")));
+    }
     for f in &findings {
         eprintln!("warning: {f}");
-    }
-    if let (Some(f), false) = (findings.first(), allow_overflow) {
-        return Err(fail(format!("refused: {f}")));
     }
     // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
     let files = input_files(args, arch_args, &scene);
