@@ -160,7 +160,7 @@ mod tests {
         let (n, f) = (s.camera.near, s.camera.far);
         // The sphere spans eye depths [4, 6].
         assert!(n <= 4.0 && n > 2.0, "{n}");
-        assert!(f >= 6.0 && f < 12.0, "{f}");
+        assert!((6.0..12.0).contains(&f), "{f}");
         let off = sphere(0.05, 1000.0, false);
         assert_eq!((off.camera.near, off.camera.far), (0.05, 1000.0));
         // Clipping planes inside the object are kept.
