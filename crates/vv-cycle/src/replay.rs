@@ -316,6 +316,18 @@ pub fn replay(
     streams: Vec<Vec<Item>>,
     inject: Inject,
 ) -> Result<CycleRun, SimError> {
+    replay_with(setup, link_name, streams, inject, &mut [])
+}
+
+/// [`replay`] with observers attached to the engine (read-only, as in [`crate::run_with`]:
+/// the progress bar of `vvsim replay`).
+pub fn replay_with(
+    setup: &Setup<'_>,
+    link_name: &str,
+    streams: Vec<Vec<Item>>,
+    inject: Inject,
+    observers: &mut [&mut dyn vv_sim::Observer<Msg>],
+) -> Result<CycleRun, SimError> {
     let stage = Stage::of(link_name).unwrap_or(Stage::Texture);
     let cfg = setup.arch.cycle;
     let (u, l) = (cfg.units, cfg.links);
@@ -400,7 +412,15 @@ pub fn replay(
         line_bytes,
     );
     add(&mut e, "memory", Hw::Memory(mem))?;
-    let cycles = e.run()?;
+    let cycles = if observers.is_empty() {
+        e.run()?
+    } else {
+        e.run_observed(&mut vv_sim::Fanout::new(
+            observers
+                .iter_mut()
+                .map(|o| &mut **o as &mut dyn vv_sim::Observer<Msg>),
+        ))?
+    };
     Ok(collect(setup, e, cycles))
 }
 

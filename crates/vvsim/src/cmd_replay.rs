@@ -111,6 +111,7 @@ pub(crate) fn replay(
     arch_args: &ArchArgs,
     out: &Path,
     inject: InjectArg,
+    quiet: bool,
 ) -> Result<(), Fail> {
     let start = Instant::now();
     let bytes = std::fs::read(trace).map_err(|e| bad(trace, e))?;
@@ -206,7 +207,20 @@ pub(crate) fn replay(
         InjectArg::Recorded => Inject::Recorded,
         InjectArg::Eager => Inject::Eager,
     };
-    let run = vv_cycle::replay::replay(&setup, &h.link, streams, mode).map_err(sim_failure)?;
+    // The progress bar (cycles and rate) on a terminal, as `run` shows it.
+    let mut progress = crate::trace_args::Progress::new(
+        !quiet && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+    );
+    let mut observers: Vec<&mut dyn vv_sim::Observer<vv_cycle::msg::Msg>> = Vec::new();
+    if let Some(p) = progress.as_mut() {
+        observers.push(p);
+    }
+    let run = vv_cycle::replay::replay_with(&setup, &h.link, streams, mode, &mut observers);
+    drop(observers);
+    if let Some(p) = progress {
+        p.bar.finish_and_clear();
+    }
+    let run = run.map_err(sim_failure)?;
     let cycle_s = t0.elapsed().as_secs_f64();
     let cfg = arch.algorithm;
     let creport = vv_cycle::report::CycleReport::new(

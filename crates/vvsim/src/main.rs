@@ -197,6 +197,9 @@ enum Cmd {
         /// back-pressure (gaps kept), or as fast as the link accepts them.
         #[arg(long, value_enum, default_value_t = cmd_replay::InjectArg::Recorded)]
         inject: cmd_replay::InjectArg,
+        /// No progress bar (it is only shown when stderr is a terminal anyway).
+        #[arg(long)]
+        quiet: bool,
     },
     /// The simulator's own speed per shipped scene and model (docs/PERFORMANCE.md).
     Bench(cmd_bench::BenchArgs),
@@ -352,7 +355,8 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             arch,
             out,
             inject,
-        } => cmd_replay::replay(&trace, &arch, &out, inject),
+            quiet,
+        } => cmd_replay::replay(&trace, &arch, &out, inject, quiet),
         Cmd::Sweep {
             file,
             out,

@@ -353,13 +353,13 @@ fn cap_message(w: Written, cap_mb: u64) -> String {
 
 /// The cycle model's progress bar: cycles simulated and the rate, updated every
 /// [`PROGRESS_EVERY`] cycles from the engine's cycle hook (nothing per tick or per item).
-struct Progress {
-    bar: ProgressBar,
+pub(crate) struct Progress {
+    pub(crate) bar: ProgressBar,
     next: u64,
 }
 
 impl Progress {
-    fn new(show: bool) -> Option<Progress> {
+    pub(crate) fn new(show: bool) -> Option<Progress> {
         if !show {
             return None;
         }
