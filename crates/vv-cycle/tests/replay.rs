@@ -224,3 +224,28 @@ fn a_slower_downstream_takes_longer_and_keeps_the_image() {
     let delay = r.units["p0.replay"].stats["delay"];
     assert!(delay > 0, "back-pressure must push the stream back");
 }
+
+/// Observers on a replay (the progress bar of `vvsim replay`) are read-only: the same cycles,
+/// statistics and image as without them, and the observer does see the replayed items.
+#[test]
+fn observers_on_a_replay_change_nothing() {
+    let s = scene("figure4", 24);
+    let a = arch("baseline");
+    let mut reg = DatapathRegistry::new();
+    let setup = Setup::new(&s, &a, &mut reg).unwrap();
+    let (_, _, file) = capture(&setup, "subdivision->texture");
+    let plain = replayed(&setup, &file, Inject::Recorded);
+    let (h, body) = vvt::read_header(&file).unwrap();
+    let streams = vvt::read_items(&h, body).unwrap();
+    let mut seen = Capture::new("shader->accumulator", setup.pixels()).unwrap();
+    let observed =
+        vv_cycle::replay::replay_with(&setup, &h.link, streams, Inject::Recorded, &mut [&mut seen])
+            .unwrap();
+    assert!(seen.items() > 0, "the observer saw no item");
+    assert_eq!(observed.cycles, plain.cycles);
+    assert_eq!(observed.image, plain.image);
+    assert_eq!(
+        format!("{:?}", observed.units),
+        format!("{:?}", plain.units)
+    );
+}
