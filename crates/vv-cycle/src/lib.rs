@@ -298,6 +298,24 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
     run_with(setup, &mut [])
 }
 
+/// Runs the wired engine to the frame's end, through the observers when there are any (the
+/// unobserved loop otherwise: no cost without an observer). Shared by [`run_sampled`] and
+/// [`replay::replay_with`].
+pub(crate) fn run_engine(
+    e: &mut Engine<Msg, Hw<'_, '_>>,
+    observers: &mut [&mut dyn vv_sim::Observer<Msg>],
+) -> Result<u64, SimError> {
+    if observers.is_empty() {
+        e.run()
+    } else {
+        e.run_observed(&mut vv_sim::Fanout::new(
+            observers
+                .iter_mut()
+                .map(|o| &mut **o as &mut dyn vv_sim::Observer<Msg>),
+        ))
+    }
+}
+
 /// [`run`] with observers attached to the engine (read-only: the same cycles, statistics
 /// and image as without them); each gets the events it asks for, in the order given.
 pub fn run_with(
@@ -399,15 +417,7 @@ pub fn run_sampled(
         line_bytes,
     );
     add(&mut e, "memory", Hw::Memory(mem))?;
-    let cycles = if observers.is_empty() {
-        e.run()?
-    } else {
-        e.run_observed(&mut vv_sim::Fanout::new(
-            observers
-                .iter_mut()
-                .map(|o| &mut **o as &mut dyn vv_sim::Observer<Msg>),
-        ))?
-    };
+    let cycles = run_engine(&mut e, observers)?;
     Ok(collect(setup, e, cycles))
 }
 

@@ -412,15 +412,7 @@ pub fn replay_with(
         line_bytes,
     );
     add(&mut e, "memory", Hw::Memory(mem))?;
-    let cycles = if observers.is_empty() {
-        e.run()?
-    } else {
-        e.run_observed(&mut vv_sim::Fanout::new(
-            observers
-                .iter_mut()
-                .map(|o| &mut **o as &mut dyn vv_sim::Observer<Msg>),
-        ))?
-    };
+    let cycles = crate::run_engine(&mut e, observers)?;
     Ok(collect(setup, e, cycles))
 }
 
