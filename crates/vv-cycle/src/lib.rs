@@ -298,6 +298,30 @@ pub fn run(setup: &Setup<'_>) -> Result<CycleRun, SimError> {
     run_with(setup, &mut [])
 }
 
+/// The node stack's certain deadlock: every pipeline starts from the whole-frame root, and the
+/// subdivision stage expands a node only when the stack has room for all its children (8, or 2
+/// for a one-pixel node) at the node's size. A root with objects whose children cannot fit
+/// `stack_words` can never be expanded, so the frame would only end at the watchdog. Returns
+/// the one-line reason (with the size that fits) when that is so; `vvsim run` refuses such a
+/// run up front (exit 2). Deeper stack deadlocks are still the watchdog's (exit 3).
+pub fn stack_shortfall(setup: &Setup<'_>) -> Option<String> {
+    let root = setup.root(&mut vv_fixed::NoCount);
+    if root.objs.is_empty() {
+        return None;
+    }
+    let words = u64::from(root.words());
+    let children = if root.size == 1 { 2 } else { 8 };
+    let need = children * words;
+    let have = u64::from(setup.arch.cycle.units.subdivision.stack_words);
+    (need > have).then(|| {
+        format!(
+            "cycle.units.subdivision.stack_words = {have} cannot hold the {children} children of the root node ({words} words each: 4 + {} objects + 10 × {} quadrics), so the frame would deadlock; set it to at least {need} (--set cycle.units.subdivision.stack_words={need})",
+            root.objs.len(),
+            (words - 4 - root.objs.len() as u64) / 10,
+        )
+    })
+}
+
 /// Runs the wired engine to the frame's end, through the observers when there are any (the
 /// unobserved loop otherwise: no cost without an observer). Shared by [`run_sampled`] and
 /// [`replay::replay_with`].

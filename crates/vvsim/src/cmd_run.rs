@@ -110,6 +110,13 @@ pub(crate) fn run(
         } else {
             Truth::Compute
         },
+    })
+    .inspect_err(|_| {
+        // Refused before anything was written (e.g. a node stack too small for the root's
+        // children): the folder this run created goes again (remove_dir leaves a full one).
+        if created {
+            let _ = std::fs::remove_dir(out);
+        }
     })?;
     sim.image.write_png(&out.join("image.png"))?;
     crate::plots::write_cost(&out.join("cost.png"), &sim.cost, w, h)?;

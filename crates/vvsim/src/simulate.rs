@@ -126,7 +126,10 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         let mut reg = vv_fixed::DatapathRegistry::new();
         let r = vv_pipeline::functional::Setup::new(scene, arch, &mut reg)
             .map_err(Fail::from)
-            .and_then(|setup| crate::trace_args::run_cycle(&setup, sim_failure));
+            .and_then(|setup| match vv_cycle::stack_shortfall(&setup) {
+                Some(why) => Err(crate::failure::fail(why)),
+                None => crate::trace_args::run_cycle(&setup, sim_failure),
+            });
         (r, thread_cpu_s() - t0)
     };
     let fixed_model = || {
