@@ -9,9 +9,11 @@ use std::path::Path;
 use std::sync::Once;
 
 const SIZE: (u32, u32) = (720, 540);
-const FONT: &str = "sans-serif";
+/// The family name the embedded DejaVu Sans is registered under (no system font is used).
+pub const FONT: &str = "sans-serif";
 
-fn register_font() {
+/// Registers the embedded font with plotters, once per process (the run's plots use it too).
+pub fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let _ = plotters::style::register_font(

@@ -1,7 +1,7 @@
 //! The maps and plots of `vvsim run` (docs/REPORTS.md): per-pixel maps with a colour bar
 //! (`completion.png`, `cost.png`, `error.png`) and the run's plots (`utilization.svg`,
 //! `occupancy.svg`, `throughput.svg`). Drawn with plotters; text uses DejaVu Sans embedded in
-//! the program (the `dejavu` crate, through plotters' `ab_glyph` feature), so no system font
+//! the program (registered by `vv_sweep::plot::register_font` from the `dejavu` crate, through plotters' `ab_glyph` feature), so no system font
 //! or font library is needed. Every file is written atomically, once per run.
 
 use crate::io::{ramp, save_png, write_atomic};
@@ -10,20 +10,9 @@ use crate::{fail, Fail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-use std::sync::Once;
 
-const FONT: &str = "sans-serif";
-
-fn register_font() {
-    static ONCE: Once = Once::new();
-    ONCE.call_once(|| {
-        let _ = plotters::style::register_font(
-            FONT,
-            plotters::style::FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
+// The embedded font, shared with the sweep plots.
+use vv_sweep::plot::{register_font, FONT};
 
 /// A colour ramp: t ∈ [0, 1] to RGB.
 pub(crate) type Ramp = fn(f64) -> [u8; 3];
