@@ -63,9 +63,22 @@ pub struct DatapathConfig {
     pub coeff_guard_bits: u8,
     /// Per-node renormalisation (block floating point) of the coefficients.
     pub renormalise: bool,
-    /// Mantissas of the perturbation unit: max(q,0)³ and fᵢ·w⁴ as m·2^e, m ∈ [½, 1).
+    /// Mantissas of the perturbation unit: max(q,0)³ and its product with fᵢ·w⁴, as m·2^e,
+    /// m ∈ [½, 1).
     #[serde(with = "QFormatUnchecked")]
     pub pert: QFormat,
+    /// The w unit: the camera's w row in root-local coordinates, entries in (−1, 1) at a
+    /// block exponent (host setup; its rounding mode is the quantisation's).
+    #[serde(with = "QFormatUnchecked")]
+    pub w_row: QFormat,
+    /// The w unit: mantissas m ∈ [½, 1) of g over a node, of w = 1/g (a divider), w² and w⁴,
+    /// rounded outward.
+    #[serde(with = "QFormatUnchecked")]
+    pub w4: QFormat,
+    /// The perturbation factor unit: mantissas m ∈ [½, 1) of |fᵢ| (host setup, rounded down
+    /// and up) and of fᵢ·w⁴, rounded outward.
+    #[serde(with = "QFormatUnchecked")]
+    pub pert_factor: QFormat,
     /// The final decision of a pixel ray (its finest depth cell) takes the nominal range of
     /// the coefficient words instead of the range widened by the error register.
     pub nominal_final: bool,
@@ -204,9 +217,12 @@ impl ArchConfig {
                 msg,
             })
         };
-        let formats: [(&str, &QFormat); 28] = [
+        let formats: [(&str, &QFormat); 31] = [
             ("coeff", &d.coeff),
             ("pert", &d.pert),
+            ("w_row", &d.w_row),
+            ("w4", &d.w4),
+            ("pert_factor", &d.pert_factor),
             ("bounds", &d.bounds),
             ("pert_align", &d.pert_align),
             ("freeform", &d.freeform),
@@ -276,42 +292,76 @@ impl ArchConfig {
                 ),
             );
         }
-        let p = &d.pert;
-        if !(4..=30).contains(&p.frac_bits) {
+        // Mantissas in [1/2, 1): the perturbation unit's, the w unit's, the factors'.
+        for (name, p) in [
+            ("pert", &d.pert),
+            ("w4", &d.w4),
+            ("pert_factor", &d.pert_factor),
+        ] {
+            if !(4..=30).contains(&p.frac_bits) {
+                return fail(
+                    &["datapath", name, "frac_bits"],
+                    format!(
+                        "mantissas in [1/2, 1) need 4..=30 fraction bits (got {})",
+                        p.frac_bits
+                    ),
+                );
+            }
+            if p.int_bits() != 0 {
+                return fail(
+                    &["datapath", name, "total_bits"],
+                    format!(
+                        "a mantissa in [1/2, 1) has no integer bit: total_bits must equal frac_bits ({})",
+                        p.frac_bits
+                    ),
+                );
+            }
+            if p.signed {
+                return fail(
+                    &["datapath", name, "signed"],
+                    "mantissas are magnitudes (the sign of fᵢ is handled apart): signed must be false"
+                        .into(),
+                );
+            }
+            if p.rounding != Rounding::Truncate {
+                return fail(
+                    &["datapath", name, "rounding"],
+                    "the mantissa unit rounds outward for the bound it computes (down for the centre value), whatever the mode: rounding must be Truncate".into(),
+                );
+            }
+            if p.overflow != Overflow::Saturate {
+                return fail(
+                    &["datapath", name, "overflow"],
+                    "a mantissa is renormalised into [1/2, 1) and cannot overflow: overflow must be Saturate".into(),
+                );
+            }
+        }
+        let w = &d.w_row;
+        if !w.signed {
             return fail(
-                &["datapath", "pert", "frac_bits"],
+                &["datapath", "w_row", "signed"],
+                "the w row's entries can be negative: signed must be true".into(),
+            );
+        }
+        if !(4..=60).contains(&w.frac_bits) {
+            return fail(
+                &["datapath", "w_row", "frac_bits"],
+                format!("the w row needs 4..=60 fraction bits (got {})", w.frac_bits),
+            );
+        }
+        if w.int_bits() != 0 {
+            return fail(
+                &["datapath", "w_row", "total_bits"],
                 format!(
-                    "perturbation mantissas in [1/2, 1) need 4..=30 fraction bits (got {})",
-                    p.frac_bits
+                    "the w row's entries are in (-1, 1) at a block exponent: total_bits must be frac_bits + 1 ({})",
+                    w.frac_bits as i32 + 1
                 ),
             );
         }
-        if p.int_bits() != 0 {
+        if w.overflow != Overflow::Saturate {
             return fail(
-                &["datapath", "pert", "total_bits"],
-                format!(
-                    "a mantissa in [1/2, 1) has no integer bit: total_bits must equal frac_bits ({})",
-                    p.frac_bits
-                ),
-            );
-        }
-        if p.signed {
-            return fail(
-                &["datapath", "pert", "signed"],
-                "mantissas are magnitudes (the sign of fᵢ is handled apart): signed must be false"
-                    .into(),
-            );
-        }
-        if p.rounding != Rounding::Truncate {
-            return fail(
-                &["datapath", "pert", "rounding"],
-                "the mantissa unit rounds outward for the bound it computes (down for the centre value), whatever the mode: rounding must be Truncate".into(),
-            );
-        }
-        if p.overflow != Overflow::Saturate {
-            return fail(
-                &["datapath", "pert", "overflow"],
-                "a mantissa is renormalised into [1/2, 1) and cannot overflow: overflow must be Saturate".into(),
+                &["datapath", "w_row", "overflow"],
+                "the block exponent is chosen so that every entry fits: the word cannot overflow, overflow must be Saturate".into(),
             );
         }
         for (name, f) in [

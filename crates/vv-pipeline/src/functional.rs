@@ -10,19 +10,21 @@
 //! cycle model's units call the very same steps, so the two cannot compute different pixels.
 //!
 //! Setup runs on the host in f64, as it does in hardware: the screen-space quadrics and their
-//! root-node local form, the depth map and the per-pixel 1/cos; the bounds of w⁴ over a node
-//! (a function of the node's box only) are also computed in f64 and enter the evaluator
-//! through its mantissa words.
+//! root-node local form, the depth map and the per-pixel 1/cos, the camera's w row and the
+//! perturbation amplitudes, each quantised once into its word. Per node everything is fixed
+//! point: the range of w⁴ over the node and the factors fᵢ·w⁴ come from the evaluator's w
+//! unit (`datapath::w4`), from the node's box as exact integers.
 
 use crate::arch::ArchConfig;
 use crate::datapath::accumulator::{self as acc, DepthMap, Pixel};
 use crate::datapath::evaluator::{self as ev, Class, FxQuadric, Half};
+use crate::datapath::w4::{self, Amp, Factor, W4Range, WRow};
 use crate::datapath::{shader, texture, Units};
-use glam::{DVec3, DVec4};
+use glam::DVec3;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use vv_fixed::{DatapathRegistry, DatapathReport, EventSink, FxError};
-use vv_ref::screen::{levels, node_box, screen_objects, w4_at, w4_range, ScreenObject};
+use vv_ref::screen::{levels, screen_objects, ScreenObject};
 pub use vv_ref::DoneTree;
 use vv_ref::{Counters, LocalQuadric, WMode};
 use vv_scene::{Frame, Scene};
@@ -196,8 +198,12 @@ pub struct Setup<'a> {
     pub u: Units,
     objects: Vec<ScreenObject>,
     opaque: Vec<bool>,
-    g: DVec4,
-    zscale: f64,
+    /// The camera's w row in root-local words (the w unit's constants).
+    wrow: WRow,
+    /// Per object, per perturbation: |fᵢ| rounded down and up (`pert_factor` words).
+    amps: Vec<Vec<Amp>>,
+    /// Per object, per perturbation: fᵢ·w⁴ at the perturbation's centre (`WMode::Centre`).
+    centre_factors: Vec<Vec<(Factor, Factor)>>,
     pub width: u32,
     pub height: u32,
     /// Quadtree levels: the root covers 2^levels pixels.
@@ -253,6 +259,30 @@ impl<'a> Setup<'a> {
             .iter()
             .map(|o| texture::medium_const(&o.material, &u, reg))
             .collect();
+        let wrow = w4::w_row(cam.w_row(), levels, &u, reg);
+        let amps = objects
+            .iter()
+            .map(|o| {
+                o.amplitudes
+                    .iter()
+                    .map(|&a| w4::amplitude(a, &u, reg))
+                    .collect()
+            })
+            .collect();
+        let centre_factors = if cfg.w_mode == WMode::Centre {
+            objects
+                .iter()
+                .map(|o| {
+                    o.amplitudes
+                        .iter()
+                        .zip(&o.w4_centre)
+                        .map(|(&a, &w)| w4::factors_of_f64(a * w, a * w, &u))
+                        .collect()
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let shade = shader::frame_const(scene, levels, &u, reg);
         let shade_obj = scene
             .objects
@@ -269,8 +299,9 @@ impl<'a> Setup<'a> {
                 .map(|o| o.material.is_opaque())
                 .collect(),
             objects,
-            g: cam.w_row(),
-            zscale: 1.0 / (1u64 << cfg.depth_bits) as f64,
+            wrow,
+            amps,
+            centre_factors,
             width: w,
             height: h,
             levels,
@@ -338,68 +369,84 @@ impl<'a> Setup<'a> {
         }
     }
 
-    fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
-        node_box(node.x0, node.y0, node.size, node.z0, node.z1, self.zscale)
+    /// The w unit: the range of w⁴ over the node's box (`centre`: at its centre point only,
+    /// not widened: a value, not a bound).
+    fn w4_range<S: EventSink>(&self, node: &Node, centre: bool, sink: &mut S) -> W4Range {
+        let b = w4::local_box(
+            node.x0,
+            node.y0,
+            node.size,
+            node.z0,
+            node.z1,
+            self.levels,
+            self.arch.algorithm.depth_bits,
+        );
+        if centre {
+            w4::w4_range(&self.wrow, &w4::centre_of(&b), false, &self.u, sink)
+        } else {
+            w4::w4_range(&self.wrow, &b, true, &self.u, sink)
+        }
     }
 
-    fn w4_range(&self, node: &Node) -> (f64, f64) {
-        let (c, h) = self.geometry(node);
-        w4_range(self.g, c, h)
+    /// The factors fᵢ·w⁴ of object `id` over a node with w⁴ in `w4` (None: `WMode::Centre`,
+    /// the constants at each perturbation's centre), into `out`; returns how many.
+    fn factors<S: EventSink>(
+        &self,
+        id: usize,
+        w4: Option<&W4Range>,
+        sink: &mut S,
+        out: &mut [(Factor, Factor); vv_scene::MAX_PERTURBATIONS],
+    ) -> usize {
+        let amps = &self.amps[id];
+        for (i, a) in amps.iter().enumerate() {
+            out[i] = match w4 {
+                Some(w) => w4::factor_range(a, w, &self.u, sink),
+                None => self.centre_factors[id][i],
+            };
+        }
+        amps.len()
     }
 
     fn classify<S: EventSink>(
         &self,
         e: &Entry,
-        w4: (f64, f64),
+        w4: Option<&W4Range>,
         widen: bool,
         sink: &mut S,
         n: &mut Counters,
     ) -> Class {
-        let o = &self.objects[e.id];
         n.tests += 1;
         n.quadric_bounds += e.q.len() as u64;
-        let mode = self.arch.algorithm.w_mode;
         // On the stack: this runs once per node×object test.
-        let mut factors = [(0.0, 0.0); vv_scene::MAX_PERTURBATIONS];
-        for (i, &a) in o.amplitudes.iter().enumerate() {
-            let (wl, wh) = match mode {
-                WMode::Exact => w4,
-                WMode::Centre => (o.w4_centre[i], o.w4_centre[i]),
-            };
-            factors[i] = if a >= 0.0 {
-                (a * wl, a * wh)
-            } else {
-                (a * wh, a * wl)
-            };
-        }
-        let k = o.amplitudes.len();
+        let mut factors = [(Factor::ZERO, Factor::ZERO); vv_scene::MAX_PERTURBATIONS];
+        let k = self.factors(e.id, w4, sink, &mut factors);
         let (lo, hi) = ev::free_form_range_widened(&e.q, &factors[..k], widen, &self.u, sink);
         ev::classify(lo, hi)
     }
 
     fn centre_value<S: EventSink>(&self, e: &Entry, node: &Node, sink: &mut S) -> i128 {
-        let o = &self.objects[e.id];
-        let (c, _) = self.geometry(node);
-        let w4c = w4_at(self.g, c);
-        let mut factors = [0.0; vv_scene::MAX_PERTURBATIONS];
-        for (i, &a) in o.amplitudes.iter().enumerate() {
-            factors[i] = a * match self.arch.algorithm.w_mode {
-                WMode::Exact => w4c,
-                WMode::Centre => o.w4_centre[i],
-            };
+        let w4 = (self.arch.algorithm.w_mode == WMode::Exact && !self.amps[e.id].is_empty())
+            .then(|| self.w4_range(node, true, sink));
+        let mut factors = [(Factor::ZERO, Factor::ZERO); vv_scene::MAX_PERTURBATIONS];
+        let k = self.factors(e.id, w4.as_ref(), sink, &mut factors);
+        let mut lo = [Factor::ZERO; vv_scene::MAX_PERTURBATIONS];
+        for i in 0..k {
+            lo[i] = factors[i].0;
         }
-        ev::free_form_centre(&e.q, &factors[..o.amplitudes.len()], &self.u, sink)
+        ev::free_form_centre(&e.q, &lo[..k], &self.u, sink)
     }
 
     /// The evaluator's step: the interval test of every object not known inside; outside
     /// objects leave the mask, inside ones lose their coefficients.
     pub fn test<S: EventSink>(&self, node: &mut Node, sink: &mut S, n: &mut Counters) -> Tested {
         let had_objects = !node.objs.is_empty();
-        let w4 = if self.arch.algorithm.w_mode == WMode::Exact {
-            self.w4_range(node)
-        } else {
-            (1.0, 1.0)
-        };
+        // The w unit runs once per node, when an object to test has perturbations.
+        let w4 = (self.arch.algorithm.w_mode == WMode::Exact
+            && node
+                .objs
+                .iter()
+                .any(|e| !e.inside && !self.amps[e.id].is_empty()))
+        .then(|| self.w4_range(node, false, sink));
         let mut crossing = false;
         let culling = self.arch.cycle.skips.bound_test_culling;
         // The final decision (a pixel ray's finest depth cell: nothing is subdivided after
@@ -412,7 +459,7 @@ impl<'a> Setup<'a> {
                 live += 1;
                 return true;
             }
-            let class = self.classify(e, w4, widen, sink, n);
+            let class = self.classify(e, w4.as_ref(), widen, sink, n);
             if e.outside {
                 // Tested again (the cost of not culling); still outside.
                 return true;

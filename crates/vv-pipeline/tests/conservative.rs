@@ -25,6 +25,7 @@
 use glam::DVec3;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::datapath::evaluator::{self as ev, Class, FxQuadric, Half};
+use vv_pipeline::datapath::w4::{factors_of_f64, Factor};
 use vv_pipeline::{ArchConfig, Units};
 use vv_ref::golden::free_form_range;
 use vv_ref::LocalQuadric;
@@ -238,15 +239,18 @@ impl Fixed {
             .sum()
     }
 
-    fn factors(o: &Object) -> Vec<(f64, f64)> {
+    /// The factor ranges fᵢ·w⁴ over the node, rounded outward into `pert_factor` words (the
+    /// w unit itself is tested in `datapath::w4`).
+    fn factors(&self, o: &Object) -> Vec<(Factor, Factor)> {
         o.amps
             .iter()
             .map(|&a| {
-                if a >= 0.0 {
+                let (lo, hi) = if a >= 0.0 {
                     (a * o.w4.0, a * o.w4.1)
                 } else {
                     (a * o.w4.1, a * o.w4.0)
-                }
+                };
+                factors_of_f64(lo, hi, &self.u)
             })
             .collect()
     }
@@ -395,8 +399,8 @@ fn run(cases: u64, seed: u64) -> Report {
                 float.crossing_without_surface += (c == Class::Crossing) as u64;
             }
             // Fixed point.
-            let factors = Fixed::factors(&o);
             for (k, (f, qs)) in fx.iter_mut().zip(&fq).enumerate() {
+                let factors = f.factors(&o);
                 let (lo, hi) = ev::free_form_range(qs, &factors, &f.u, &mut f.reg);
                 let c = ev::classify(lo, hi);
                 let overflowed = f.overflows() > before[k];

@@ -1,8 +1,8 @@
 //! No field of an evaluator datapath is validated and then ignored (issue 9, item 1): changing
-//! any one format field of `coeff`, `pert`, `bounds`, `pert_align` or `freeform` (and the
-//! `nominal_final` switch) either is rejected by the architecture's validation or changes the
-//! bit-true render of a free form with perturbations (its image, work counters or datapath
-//! report: counts and ranges). Fields whose effect needs a context get one (an overflow mode
+//! any one format field of `coeff`, `pert`, `w_row`, `w4`, `pert_factor`, `bounds`,
+//! `pert_align` or `freeform` (and the `nominal_final` switch) either is rejected by the
+//! architecture's validation or changes the bit-true render of a free form with perturbations
+//! (its image, work counters or datapath report: counts and ranges). Fields whose effect needs a context get one (an overflow mode
 //! matters only where the word overflows, a rounding mode only where it rounds): the base of
 //! such a case is noted beside it.
 use std::path::Path;
@@ -42,9 +42,12 @@ fn flip_overflow(o: Overflow) -> Overflow {
 #[test]
 fn every_evaluator_format_field_is_honoured_or_rejected() {
     let s = scene();
-    let words: [(&str, Pick); 5] = [
+    let words: [(&str, Pick); 8] = [
         ("coeff", |d| &mut d.coeff),
         ("pert", |d| &mut d.pert),
+        ("w_row", |d| &mut d.w_row),
+        ("w4", |d| &mut d.w4),
+        ("pert_factor", |d| &mut d.pert_factor),
         ("bounds", |d| &mut d.bounds),
         ("pert_align", |d| &mut d.pert_align),
         ("freeform", |d| &mut d.freeform),
@@ -122,5 +125,74 @@ fn every_evaluator_format_field_is_honoured_or_rejected() {
     }
     // What is honoured and what rejected is part of the contract (docs/FIXED_POINT.md).
     let rejected: Vec<&String> = log.iter().filter(|l| l.contains("rejected")).collect();
-    assert_eq!(rejected.len(), 11, "{rejected:#?}");
+    assert_eq!(rejected.len(), 25, "{rejected:#?}");
+}
+
+/// What a render shows of everything but datapath `skip` itself: the image, the work
+/// counters, and per other datapath its counts and the range of its results.
+fn observed(s: &Scene, a: &ArchConfig, skip: &str) -> String {
+    let r = vv_pipeline::render(s, a).unwrap();
+    let dp: Vec<_> = r
+        .fixed_point
+        .iter()
+        .filter(|(k, _)| k.as_str() != skip)
+        .map(|(k, v)| (k, v.counters, v.max_abs, v.min_abs, v.frac_bits_used))
+        .collect();
+    format!("{:?} {:?} {:?}", r.image.rgb, r.counters, dp)
+}
+
+/// The precision of the words whose integer bits are fixed by what they hold (mantissas in
+/// [½, 1): `pert`, `w4`, `pert_factor`; the w row's entries in (−1, 1): `w_row`), which the
+/// test above can only see rejected (a change of `frac_bits` alone changes the integer bits),
+/// and the w row's rounding: fewer fraction bits (total_bits with them) or the other rounding
+/// moves the image, the work counters or *another* datapath's counts or range (so not just
+/// the changed word's own report).
+#[test]
+fn mantissa_precision_and_w_row_rounding_are_honoured() {
+    let s = scene();
+    let base = ArchConfig::baseline();
+    let words: [(&str, Pick); 4] = [
+        ("pert", |d| &mut d.pert),
+        ("w_row", |d| &mut d.w_row),
+        ("w4", |d| &mut d.w4),
+        ("pert_factor", |d| &mut d.pert_factor),
+    ];
+    for (name, pick) in words {
+        let reference = observed(&s, &base, name);
+        let f = *pick(&mut base.datapath.clone());
+        // The first of a few narrower precisions that moves something.
+        let moved = [f.frac_bits - 4, f.frac_bits / 2, 4]
+            .into_iter()
+            .filter(|&n| n >= 4 && n < f.frac_bits)
+            .find(|&n| {
+                let mut a = base.clone();
+                let w = pick(&mut a.datapath);
+                w.total_bits -= (f.frac_bits - n) as u8;
+                w.frac_bits = n;
+                a.validate().unwrap();
+                observed(&s, &a, name) != reference
+            });
+        assert!(
+            moved.is_some(),
+            "datapath.{name}: no narrower precision moved anything"
+        );
+        eprintln!(
+            "datapath.{name}: {} fraction bits move the render",
+            moved.unwrap()
+        );
+    }
+    // The rounding matters where the w row's quantisation error shows: at 8 fraction bits.
+    let mut short = base.clone();
+    (
+        short.datapath.w_row.total_bits,
+        short.datapath.w_row.frac_bits,
+    ) = (9, 8);
+    let mut a = short.clone();
+    a.datapath.w_row.rounding = flip_rounding(a.datapath.w_row.rounding);
+    a.validate().unwrap();
+    assert_ne!(
+        observed(&s, &a, "w_row"),
+        observed(&s, &short, "w_row"),
+        "datapath.w_row.rounding changed nothing"
+    );
 }

@@ -21,6 +21,7 @@
 //! Each term is formed as mantissa·2^exponent (mantissas of `pert.frac_bits` bits, rounded
 //! outward for the bound being computed) and shifted into q₀'s scale in the bounds format.
 
+use super::w4::{mantissa, Factor};
 use super::{counted, Units};
 use vv_fixed::{arith, EventSink, QFormat, Status};
 use vv_ref::LocalQuadric;
@@ -346,27 +347,6 @@ pub fn classify(lo: i128, hi: i128) -> Class {
     }
 }
 
-/// x = m·2^sh with m of `p` bits (2^(p−1) ≤ m < 2^p), rounded up or down; x > 0.
-fn mantissa(x: i128, p: u32, up: bool) -> (i128, i32, bool) {
-    let bl = bitlen(x);
-    if bl <= p {
-        (x << (p - bl), bl as i32 - p as i32, false)
-    } else {
-        let s = bl - p;
-        let mut m = x >> s;
-        let inexact = x & ((1i128 << s) - 1) != 0;
-        let mut sh = s as i32;
-        if up && inexact {
-            m += 1;
-            if m == 1i128 << p {
-                m >>= 1;
-                sh += 1;
-            }
-        }
-        (m, sh, inexact)
-    }
-}
-
 /// `v >> n` rounded up or down (v ≥ 0).
 fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
     if n >= 127 {
@@ -380,61 +360,57 @@ fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
 /// One perturbation term `factor · max(x, 0)³` bounded in direction `up` (upper bound if true),
 /// where x is a raw word with `x_frac` fraction bits of the perturbation's quadric at exponent
 /// `k`, returned as a raw `pert_align` word at the base quadric's exponent `k0`. `factor` =
-/// fᵢ·w⁴ (one end of its range).
+/// fᵢ·w⁴ (one end of its range, a `pert_factor` mantissa from the w unit, `datapath::w4`).
 #[allow(clippy::too_many_arguments)]
 pub fn perturbation_term<S: EventSink>(
     x: i128,
     x_frac: i32,
     k: i32,
-    factor: f64,
+    factor: Factor,
     up: bool,
     k0: i32,
     u: &Units,
     sink: &mut S,
 ) -> i128 {
-    if x <= 0 || factor == 0.0 || factor.is_nan() {
-        return 0;
-    }
-    let neg = factor < 0.0;
+    let neg = factor.is_negative();
     // Round the magnitude up when the signed result is to be rounded up and positive, etc.
     let mag_up = up != neg;
     let out = u.pert_align.fmt;
     let fmax = out.max_raw();
     let finish = |m: i128| if neg { -m } else { m };
-    if factor.is_infinite() {
+    let fac = match factor {
+        Factor::Finite { mag, .. } => mag,
         // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
-        return finish(if mag_up { fmax } else { 0 });
+        Factor::Unbounded { .. } => {
+            return if x <= 0 {
+                0
+            } else {
+                finish(if mag_up { fmax } else { 0 })
+            }
+        }
+    };
+    if x <= 0 || fac.m == 0 {
+        return 0;
     }
     let p = u.cfg.pert.frac_bits as u32;
+    let pf = u.pert_factor.fmt.frac_bits as u32;
     let (m, sh, i1) = mantissa(x, p, mag_up);
     let (m3, i2) = shr_dir(m * m * m, 2 * p, mag_up);
-    // |factor| = fr·2^e2, fr ∈ [½, 1) → Fm·2^(e2−p)
-    let f = factor.abs();
-    let e2 = f.log2().floor() as i32 + 1;
-    let scaled = f * 2f64.powi(p as i32 - e2);
-    let mut fm = if mag_up {
-        scaled.ceil()
-    } else {
-        scaled.floor()
-    } as i128;
-    let mut fe = e2 - p as i32;
-    let i3 = fm as f64 != scaled;
-    if fm >= 1i128 << p {
-        fm >>= 1;
-        fe += 1;
-    }
-    let (pm, i4) = shr_dir(fm * m3, p, mag_up);
+    // |factor| = fm·2^fe with fm of pf bits.
+    let (fm, fe) = (fac.m, fac.e - pf as i32);
+    // fm·m3 < 2^(pf + p) ≤ 2^60: exact, then rounded once to p bits.
+    let (pm, i4) = shr_dir(fm * m3, pf, mag_up);
     u.pert.count(
         pm,
         Status {
             overflow: false,
-            inexact: i1 | i2 | i3 | i4,
+            inexact: i1 | i2 | i4,
         },
         sink,
     );
-    // term = pm·2^(3p + fe + 3sh − 3·x_frac − 3k) in real units; as a raw word at the
+    // term = pm·2^(2p + pf + fe + 3sh − 3·x_frac − 3k) in real units; as a raw word at the
     // output's binary point and q₀'s exponent k0 it is pm·2^e:
-    let e = 3 * p as i32 + fe + 3 * sh - 3 * x_frac + out.frac_bits as i32 - 3 * k + k0;
+    let e = 2 * p as i32 + pf as i32 + fe + 3 * sh - 3 * x_frac + out.frac_bits as i32 - 3 * k + k0;
     let (mag, st) = if pm == 0 {
         (0, Status::default())
     } else if e >= 0 {
@@ -476,11 +452,11 @@ pub fn perturbation_term<S: EventSink>(
 
 /// Range of the free form F = q₀ + Σ fᵢ·w⁴·R(qᵢ) over the node, in the bounds format at q₀'s
 /// exponent. `q[0]` is the base, `q[i+1]` perturbation i with `factors[i]` = the range of
-/// fᵢ·w⁴ over the node (ordered lo ≤ hi). R is monotone, so each term's ends follow from its
+/// fᵢ·w⁴ over the node (ordered lo ≤ hi, from `w4::factor_range`). R is monotone, so each term's ends follow from its
 /// quadric's ends and the factor's sign; every rounding is outward.
 pub fn free_form_range<S: EventSink>(
     q: &[FxQuadric],
-    factors: &[(f64, f64)],
+    factors: &[(Factor, Factor)],
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
@@ -491,7 +467,7 @@ pub fn free_form_range<S: EventSink>(
 /// conservative) or not (the nominal range of the final decision, see [`nominal_bounds`]).
 pub fn free_form_range_widened<S: EventSink>(
     q: &[FxQuadric],
-    factors: &[(f64, f64)],
+    factors: &[(Factor, Factor)],
     widen: bool,
     u: &Units,
     sink: &mut S,
@@ -507,7 +483,7 @@ pub fn free_form_range_widened<S: EventSink>(
         let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
         let k = q[i + 1].exp;
         // amp ≥ 0: lo += flo·R(l), hi += fhi·R(h); amp < 0: lo += flo·R(h), hi += fhi·R(l).
-        let (tl, th) = if flo >= 0.0 {
+        let (tl, th) = if !flo.is_negative() {
             (
                 perturbation_term(l, xf, k, flo, false, k0, u, sink),
                 perturbation_term(h, xf, k, fhi, true, k0, u, sink),
@@ -536,10 +512,11 @@ fn add_directed(a: i128, fa: &QFormat, b: i128, out: &QFormat, up: bool) -> (i12
 }
 
 /// F at the node's centre (u = 0: every quadric's c), for the inside-weighting of leaf
-/// segments and the choice among crossing opaque objects. `factors[i]` = fᵢ·w⁴ at the centre.
+/// segments and the choice among crossing opaque objects. `factors[i]` = fᵢ·w⁴ at the centre
+/// (the lower end of its range at the centre point, from `w4::factor_range`).
 pub fn free_form_centre<S: EventSink>(
     q: &[FxQuadric],
-    factors: &[f64],
+    factors: &[Factor],
     u: &Units,
     sink: &mut S,
 ) -> i128 {
@@ -665,7 +642,8 @@ mod tests {
                 // point's sign (saturation of a loose term bound keeps the sign, so here only
                 // coefficient overflows excuse a miss).
                 let fv = v + amp * r_cubed(gp.eval(x));
-                let (flo, fhi) = free_form_range(&[q, p], &[(amp, amp)], &u, &mut reg);
+                let f = super::super::w4::factors_of_f64(amp, amp, &u);
+                let (flo, fhi) = free_form_range(&[q, p], &[f], &u, &mut reg);
                 let overflowed = reg.iter().any(|(n, _, c)| c.overflows > 0 && n != "pert_align");
                 let ftol = 1e-9 * (1.0 + fv.abs() + (amp * r_cubed(gp.eval(x))).abs());
                 prop_assert!(overflowed || fv < ftol || fhi >= 0, "depth {d}: F = {fv} > 0 but hi < 0");

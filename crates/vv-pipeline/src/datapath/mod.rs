@@ -10,6 +10,7 @@ pub mod accumulator;
 pub mod evaluator;
 pub mod shader;
 pub mod texture;
+pub mod w4;
 
 use crate::arch::DatapathConfig;
 use vv_fixed::lut::{Exp2, Log2, Reciprocal, Rsqrt};
@@ -23,8 +24,14 @@ pub struct Units {
     pub coeff: Datapath,
     /// The interval adders lo/hi (rounded outward into `datapath.bounds`).
     pub bounds: Datapath,
-    /// Mantissa roundings of the perturbation unit.
+    /// Mantissa roundings of the perturbation unit (max(q, 0)³ and its product with fᵢ·w⁴).
     pub pert: Datapath,
+    /// The w unit (`w4`): the camera's w row in root-local coordinates (host setup).
+    pub w_row: Datapath,
+    /// The w unit: mantissas of g over a node, of w = 1/g and of w², w⁴ (rounded outward).
+    pub w4: Datapath,
+    /// The perturbation factor unit: mantissas of |fᵢ| (host setup) and of fᵢ·w⁴.
+    pub pert_factor: Datapath,
     /// The free form's value at a node centre, F = q₀ + Σ fᵢ·w⁴·R(qᵢ) (`datapath.freeform`).
     pub freeform: Datapath,
     /// Alignment of the perturbation terms' bounds into q₀'s scale and their sum with q₀'s
@@ -82,6 +89,9 @@ impl Units {
             coeff: reg.register("coeff", cfg.coeff)?,
             bounds: reg.register("bounds", cfg.bounds)?,
             pert: reg.register("pert", cfg.pert)?,
+            w_row: reg.register("w_row", cfg.w_row)?,
+            w4: reg.register("w4", cfg.w4)?,
+            pert_factor: reg.register("pert_factor", cfg.pert_factor)?,
             freeform: reg.register("freeform", cfg.freeform)?,
             pert_align: reg.register("pert_align", cfg.pert_align)?,
             depth: reg.register("depth", cfg.depth)?,
