@@ -20,6 +20,8 @@
 //! with q₀ at exponent k₀ and qᵢ at kᵢ, the term enters q₀'s scale multiplied by 2^(k₀−3kᵢ).
 //! Each term is formed as mantissa·2^exponent (mantissas of `pert.frac_bits` bits, rounded
 //! outward for the bound being computed) and shifted into q₀'s scale in the bounds format.
+//! The factor fᵢ·w⁴ comes from the w unit (`super::w4`) as a `pert_factor` mantissa with its
+//! exponent: no f64 on the per-node path.
 
 use super::w4::{mantissa, Factor};
 use super::{counted, Units};
