@@ -376,3 +376,37 @@ fn render_fixed_and_run_write_reports() {
     assert!(map.pixels().any(|p| p.0 != [0, 0, 0]));
     assert_eq!(map.dimensions(), (24, 24));
 }
+
+/// A spherically-parameterised texture (tests/data/spherical.ron, 32×32; no shipped scene
+/// uses one): the polar converter's coordinates render fixed vs float above a floor just
+/// under the measured value, the converter's words are exercised without overflow, and fewer
+/// CORDIC iterations cost accuracy.
+#[test]
+fn spherical_texture_fixed_vs_float() {
+    let path = root().join("tests/data/spherical.ron");
+    let s = Scene::load(&path).unwrap();
+    let base = ArchConfig::baseline();
+    let g = vv_ref::render(&s, &base.algorithm);
+    let b = fixed(&s, &base);
+    let (p, m) = (psnr(&g.image, &b.image), max_level_diff(&g.image, &b.image));
+    eprintln!("spherical: baseline {p:.2} dB max {m}");
+    assert!(p >= SPHERICAL_FLOOR.0, "spherical: {p:.2} dB < {}", SPHERICAL_FLOOR.0);
+    assert!(m <= SPHERICAL_FLOOR.1, "spherical: max {m} > {}", SPHERICAL_FLOOR.1);
+    for name in ["sph_vec", "sph_angle"] {
+        let r = &b.fixed_point[name];
+        assert!(r.max_abs.unwrap() > 0.0, "{name} unused: {r:?}");
+        assert_eq!(r.counters.overflows, 0, "{name}: {r:?}");
+    }
+    let mut few = base.clone();
+    few.datapath.sph_cordic.iterations = 6;
+    let f = fixed(&s, &few);
+    assert!(
+        mse(&g.image, &f.image) > mse(&g.image, &b.image),
+        "6 CORDIC iterations are not worse than {}",
+        base.datapath.sph_cordic.iterations
+    );
+}
+
+/// (min PSNR dB, max level difference) of `spherical_texture_fixed_vs_float`; measured: see
+/// docs/FIXED_POINT.md, "Spherical parameterisation".
+const SPHERICAL_FLOOR: (f64, u8) = (54.2, 1);

@@ -1,7 +1,9 @@
 //! No format field of the texture, medium, shader and accumulator datapaths is validated and
 //! then ignored: changing each field (total_bits, frac_bits, rounding, overflow, signed) of
 //! each of them either moves the bit-true image or a datapath counter / range on scenes that
-//! exercise it, or is rejected by validation (exit code 2 at the CLI, checked once).
+//! exercise it, or is rejected by validation (exit code 2 at the CLI, checked once). The
+//! polar converter's words (sph_vec, sph_angle) are exercised by tests/data/spherical.ron,
+//! and its iteration count moves the image too.
 
 mod support;
 use support::*;
@@ -11,7 +13,7 @@ use vv_pipeline::ArchConfig;
 use vv_scene::Frame;
 
 /// The datapaths of the texture unit, the medium, the shader and the accumulator.
-const OWNED: [&str; 23] = [
+const OWNED: [&str; 25] = [
     "depth",
     "recip",
     "sigma",
@@ -35,6 +37,8 @@ const OWNED: [&str; 23] = [
     "rsqrt",
     "spec_log",
     "shade_pos",
+    "sph_vec",
+    "sph_angle",
 ];
 
 /// What a render shows of its datapaths: the image, and per datapath its counters and the
@@ -81,7 +85,10 @@ fn every_format_field_is_honoured_or_rejected() {
     let base = ArchConfig::baseline();
     let path = root().join("tests/data/formats-scene.ron");
     let own = vv_scene::Scene::load(&path).unwrap();
-    let scenes = vec![own, scene("figure4", 20), scene("quadrics", 20)];
+    let sph = root().join("tests/data/spherical.ron");
+    let src = std::fs::read_to_string(&sph).unwrap();
+    let sph = vv_scene::Scene::parse(&src, "spherical", &root(), Some((20, 20))).unwrap();
+    let scenes = vec![own, scene("figure4", 20), scene("quadrics", 20), sph];
     let reference = seen(&base, &scenes);
     let mut dead = Vec::new();
     let mut moved = 0;
@@ -158,6 +165,11 @@ fn every_format_field_is_honoured_or_rejected() {
             !signed
         );
     }
+    // The polar converter's iteration count (not a format) moves the image as well, and
+    // outside 1..=40 it is rejected.
+    let fewer = with(&base, &["datapath.sph_cordic.iterations=8".to_string()]).unwrap();
+    assert_ne!(seen(&fewer, &scenes), reference, "sph_cordic.iterations has no effect");
+    assert!(with(&base, &["datapath.sph_cordic.iterations=0".to_string()]).is_none());
     eprintln!("{moved} field changes moved the image or a counter");
     assert!(
         dead.is_empty(),

@@ -10,6 +10,8 @@
 //!   formats whose overflow / saturation / wrap / rounding events are counted
 //!   cheaply, and whose result ranges are recorded ([`DpRange`]), so a report
 //!   can say where precision ran out and how many bits each word needs.
+//! * [`cordic`] — a vectoring CORDIC (atan2 and magnitude by shifts and adds, binary
+//!   angles) with a configurable iteration count and a stated error bound.
 //! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -45,6 +47,7 @@ pub mod arith;
 mod counters;
 mod format;
 mod fx;
+pub mod cordic;
 pub mod lut;
 mod wide;
 

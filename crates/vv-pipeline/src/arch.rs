@@ -13,6 +13,7 @@
 use crate::timing::CycleConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use vv_fixed::cordic::CordicConfig;
 use vv_fixed::lut::LutConfig;
 use vv_fixed::{Overflow, QFormat, Rounding};
 use vv_ref::GoldenConfig;
@@ -157,6 +158,17 @@ pub struct DatapathConfig {
     /// light, in world units.
     #[serde(with = "QFormatUnchecked")]
     pub shade_pos: QFormat,
+    /// Spherical texture parameterisation (the texture unit's polar converter: a vectoring
+    /// CORDIC, run on (x, z) and then on (y, ρ)): its vector registers, the texture-space
+    /// position requantised into them, ρ·K and ρ = ρ·K·(1/K) (docs/FIXED_POINT.md).
+    #[serde(with = "QFormatUnchecked")]
+    pub sph_vec: QFormat,
+    /// The polar converter's angle register: a binary angle in turns (signed, no integer
+    /// bit, wrapping), the longitude θ and the polar angle φ, and its table atan(2^−i)/2π.
+    #[serde(with = "QFormatUnchecked")]
+    pub sph_angle: QFormat,
+    /// The polar converter's micro-rotations per vectoring.
+    pub sph_cordic: CordicConfig,
 }
 
 impl ArchConfig {
@@ -204,7 +216,7 @@ impl ArchConfig {
                 msg,
             })
         };
-        let formats: [(&str, &QFormat); 28] = [
+        let formats: [(&str, &QFormat); 30] = [
             ("coeff", &d.coeff),
             ("pert", &d.pert),
             ("bounds", &d.bounds),
@@ -233,6 +245,8 @@ impl ArchConfig {
             ("rsqrt", &d.rsqrt),
             ("spec_log", &d.spec_log),
             ("shade_pos", &d.shade_pos),
+            ("sph_vec", &d.sph_vec),
+            ("sph_angle", &d.sph_angle),
         ];
         for (name, f) in formats {
             if let Err(e) = f.validate() {
@@ -429,6 +443,8 @@ impl ArchConfig {
             ("rsqrt", &d.rsqrt, false),
             ("spec_log", &d.spec_log, true),
             ("shade_pos", &d.shade_pos, true),
+            ("sph_vec", &d.sph_vec, true),
+            ("sph_angle", &d.sph_angle, true),
         ] {
             if f.signed != signed {
                 let what = if signed {
@@ -482,6 +498,7 @@ impl ArchConfig {
             ("rsqrt", &d.rsqrt, 2),
             ("spec_log", &d.spec_log, 1),
             ("shade_pos", &d.shade_pos, 1),
+            ("sph_vec", &d.sph_vec, 1),
         ] {
             if f.int_bits() < int || f.frac_bits < 1 {
                 return fail(
@@ -493,6 +510,37 @@ impl ArchConfig {
                     ),
                 );
             }
+        }
+        if d.sph_vec.total_bits > 96 {
+            return fail(
+                &["datapath", "sph_vec", "total_bits"],
+                format!("{} exceeds 96 (the polar converter model's limit)", d.sph_vec.total_bits),
+            );
+        }
+        let sa = &d.sph_angle;
+        if sa.int_bits() != 0 {
+            return fail(
+                &["datapath", "sph_angle", "total_bits"],
+                format!(
+                    "a binary angle has no integer bit (one turn is the word's range): total_bits must be frac_bits + 1 ({})",
+                    i32::from(sa.frac_bits) + 1
+                ),
+            );
+        }
+        if !(2..=62).contains(&sa.frac_bits) {
+            return fail(
+                &["datapath", "sph_angle", "frac_bits"],
+                format!("a binary angle needs 2..=62 fraction bits (got {})", sa.frac_bits),
+            );
+        }
+        if sa.overflow != Overflow::Wrap {
+            return fail(
+                &["datapath", "sph_angle", "overflow"],
+                "binary angles add modulo one turn: only Wrap is accepted".into(),
+            );
+        }
+        if let Err(e) = d.sph_cordic.validate() {
+            return fail(&["datapath", "sph_cordic", "iterations"], e.to_string());
         }
         let sp = &d.shade_pert;
         if !(4..=30).contains(&sp.frac_bits) || sp.int_bits() < 0 {

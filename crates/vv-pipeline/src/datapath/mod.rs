@@ -12,6 +12,7 @@ pub mod shader;
 pub mod texture;
 
 use crate::arch::DatapathConfig;
+use vv_fixed::cordic::Cordic;
 use vv_fixed::lut::{Exp2, Log2, Reciprocal, Rsqrt};
 use vv_fixed::{arith, Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
 
@@ -58,6 +59,14 @@ pub struct Units {
     pub rsqrt: Datapath,
     pub spec_log: Datapath,
     pub shade_pos: Datapath,
+    /// The polar converter of the spherical parameterisation: its vector registers and its
+    /// binary-angle register (docs/FIXED_POINT.md, "Spherical parameterisation").
+    pub sph_vec: Datapath,
+    pub sph_angle: Datapath,
+    /// The vectoring CORDIC (sph_vec, sph_angle words, `sph_cordic` iterations).
+    pub sph_cordic_unit: Cordic,
+    /// 1/K of the CORDIC's gain (a sph_vec word).
+    pub sph_inv_gain: i128,
     /// log2 of a segment length (depth word → log2 word), for the LOD.
     pub log2_unit: Log2,
     /// 1/Σσ (extinction word → sigma_recip word), for the density-weighted colour.
@@ -109,6 +118,10 @@ impl Units {
             rsqrt: reg.register("rsqrt", cfg.rsqrt)?,
             spec_log: reg.register("spec_log", cfg.spec_log)?,
             shade_pos: reg.register("shade_pos", cfg.shade_pos)?,
+            sph_vec: reg.register("sph_vec", cfg.sph_vec)?,
+            sph_angle: reg.register("sph_angle", cfg.sph_angle)?,
+            sph_cordic_unit: Cordic::new(cfg.sph_cordic, cfg.sph_vec, cfg.sph_angle)?,
+            sph_inv_gain: constant(1.0 / cfg.sph_cordic.gain(), &cfg.sph_vec),
             log2_unit: Log2::new(cfg.log2_lut, cfg.depth, cfg.log2)?,
             sigma_recip_unit: Reciprocal::new(cfg.recip_lut, cfg.extinction, cfg.sigma_recip)?,
             rsqrt_unit: Rsqrt::new(cfg.rsqrt_lut, cfg.normal, cfg.rsqrt)?,

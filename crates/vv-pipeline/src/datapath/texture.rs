@@ -11,14 +11,15 @@
 //! addressing mode: `Wrap` repeats the texture like the float model, `Saturate` clamps to the
 //! edge), and the LOD is log2(ΔZ) through the log2 unit plus the per-texture constant
 //! bias − log2(texel size), clamped to the pyramid and requantised into the lod word. The
-//! spherical parameterisation's atan2/acos are still f64 of the fixed texture-space position
-//! (no shipped scene uses it; docs/FIXED_POINT.md).
+//! spherical parameterisation's longitude, polar angle and radius come from the polar
+//! converter, a vectoring CORDIC run twice ([`spherical`]).
 //!
 //! The texel cache of the cycle model is fed by [`for_each_tap`] from the same coordinate
 //! and LOD words as the filter, so the lines it fetches are the texels the filter reads.
 
 use super::{counted, quant, scaled, Units};
 use glam::DVec3;
+use vv_fixed::cordic::Register;
 use vv_fixed::lut::FunctionUnit;
 use vv_fixed::{arith, EventSink, QFormat};
 use vv_scene::def::{Filter, Parameterization};
@@ -111,20 +112,58 @@ pub fn coords<S: EventSink>(tex: &Texture, t: [i128; 3], u: &Units, sink: &mut S
                 )
             })
         }
-        Parameterization::Spherical => {
-            let p = DVec3::from(t.map(|c| f.to_f64(c)));
-            let r = p.length();
-            let c = if r == 0.0 {
-                [0.0; 3]
-            } else {
-                let uu = p.z.atan2(p.x) / std::f64::consts::TAU + 0.5;
-                let v = (p.y / r).clamp(-1.0, 1.0).acos() / std::f64::consts::PI;
-                [uu, v, r]
-            };
-            let modulo = 1i128 << u.texcoord.fmt.frac_bits.max(0);
-            c.map(|c| quant(&u.texcoord, c - c.floor(), sink).rem_euclid(modulo))
-        }
+        Parameterization::Spherical => spherical(t, u, sink),
     }
+}
+
+/// Spherical coordinates of texture-space position `t` (texpos words) through the polar
+/// converter, in the texcoord format: u = θ/2π + ½ (longitude θ = atan2(z, x)), v = φ/π
+/// (polar angle φ = acos(y/r) = atan2(ρ, y), ρ = |(x, z)|), w = r, as
+/// `vv_scene::Texture::coords` in f64.
+///
+/// The converter is one vectoring CORDIC ([`vv_fixed::cordic`], sph_vec and sph_angle words,
+/// `sph_cordic` iterations) used twice: on (x, z), giving θ and ρ·K; ρ·K times the constant
+/// 1/K (a sph_vec word) is ρ; then on (y, ρ), giving φ and r·K, and r·K·(1/K) rounds into
+/// texcoord. θ and φ are binary angles (turns): u is θ with its sign bit flipped (+½ turn
+/// modulo one); φ lies in [0, ½] turn because ρ ≥ 0, so a residual below 0 (at the pole y > 0)
+/// is clamped to 0 and one past ½ (wrapped near −½) to ½; v = 2φ is the same word read with one
+/// fraction bit fewer. u, v and w round into texcoord in its rounding and overflow modes (the
+/// overflow mode is the addressing mode, as for layered coordinates: `Wrap` wraps v = 1 and
+/// w ≥ 1 like the float model). The origin gives (0, 0, 0), as the float model does.
+pub fn spherical<S: EventSink>(t: [i128; 3], u: &Units, sink: &mut S) -> [i128; 3] {
+    let (f, vf, tc) = (u.texpos.fmt, u.sph_vec.fmt, u.texcoord.fmt);
+    let [x, y, z] = t.map(|c| counted(&u.sph_vec, arith::requantise(c, &f, &vf), sink));
+    if x == 0 && y == 0 && z == 0 {
+        return [0; 3];
+    }
+    let cordic = &u.sph_cordic_unit;
+    let mut obs = |r: Register, raw: i128, st| match r {
+        Register::Vector => u.sph_vec.count(raw, st, sink),
+        Register::Angle => u.sph_angle.count(raw, st, sink),
+    };
+    let p1 = cordic.vector(x, z, &mut obs);
+    let (rho, st) = arith::mul(p1.magnitude, &vf, u.sph_inv_gain, &vf, &vf);
+    obs(Register::Vector, rho, st);
+    let p2 = cordic.vector(y, rho, &mut obs);
+    let fa = u.sph_angle.fmt.frac_bits as u32;
+    let (one, half) = (1i128 << fa, 1i128 << (fa - 1));
+    let theta = (p1.angle + half).rem_euclid(one);
+    let phi = if p2.angle < -(half / 2) {
+        half
+    } else {
+        p2.angle.max(0)
+    };
+    let uf = QFormat::unsigned(fa as u8, fa as i8);
+    let vf2 = QFormat::unsigned(fa as u8, fa as i8 - 1);
+    [
+        counted(&u.texcoord, arith::requantise(theta, &uf, &tc), sink),
+        counted(&u.texcoord, arith::requantise(phi, &vf2, &tc), sink),
+        counted(
+            &u.texcoord,
+            arith::mul(p2.magnitude, &vf, u.sph_inv_gain, &vf, &tc),
+            sink,
+        ),
+    ]
 }
 
 /// Level of detail for a segment of length `len` (depth word): log2(len) through the log2
@@ -522,6 +561,115 @@ mod tests {
             worst[1],
             worst[0]
         );
+    }
+
+    /// Largest rounding error of a rounding into `f`, in value units.
+    fn rounding_err(f: &QFormat) -> f64 {
+        match f.rounding {
+            vv_fixed::Rounding::Truncate => f.resolution(),
+            _ => f.resolution() / 2.0,
+        }
+    }
+
+    /// Circular distance of two coordinates in [0, 1).
+    fn circ(a: f64, b: f64) -> f64 {
+        ((a - b + 0.5).rem_euclid(1.0) - 0.5).abs()
+    }
+
+    /// The spherical coordinates' error bound at texture-space point `p` (docs/FIXED_POINT.md,
+    /// "Spherical parameterisation"): the CORDIC's bounds of both vectorings, the input's
+    /// requantisation into sph_vec, the 1/K constant and the roundings into sph_vec and
+    /// texcoord.
+    fn spherical_bound(p: DVec3, u: &Units) -> [f64; 3] {
+        let c = &u.sph_cordic_unit;
+        let vf = u.sph_vec.fmt;
+        let q = if vf.frac_bits >= u.texpos.fmt.frac_bits {
+            0.0
+        } else {
+            rounding_err(&vf)
+        };
+        let k = c.gain();
+        let inv = vf.to_f64(u.sph_inv_gain);
+        let dinv = (inv - 1.0 / k).abs();
+        let tc = rounding_err(&u.texcoord.fmt);
+        let asin = |e: f64, len: f64| (e / len).min(1.0).asin() / std::f64::consts::TAU;
+        let rho = p.x.hypot(p.z);
+        let r = p.length();
+        let bu = c.angle_bound(rho) + asin(std::f64::consts::SQRT_2 * q, rho) + tc;
+        let mb1 = c.magnitude_bound(rho) + k * std::f64::consts::SQRT_2 * q;
+        let drho = mb1 * inv + k * rho * dinv + rounding_err(&vf) + q;
+        let bv = 2.0 * (c.angle_bound((r - drho).max(0.0)) + asin(drho, r)) + tc;
+        let mb2 = c.magnitude_bound(r + drho);
+        let bw = mb2 * inv + k * drho * inv + k * r * dinv + tc;
+        [bu, bv, bw]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+
+        /// The polar converter's (u, v, w) against the scene's f64 spherical parameterisation
+        /// of the same fixed-point texture-space position, within the composed bound, at the
+        /// baseline and the narrow architecture.
+        #[test]
+        fn spherical_coords_within_bound(
+            xs in -1.0f64..1.0, ys in -1.0f64..1.0, zs in -1.0f64..1.0,
+            scale in -6i32..2, narrow in proptest::bool::ANY,
+        ) {
+            let arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            let mut reg = DatapathRegistry::new();
+            let u = Units::new(&arch.datapath, &mut reg).unwrap();
+            let s = 2f64.powi(scale);
+            let t = [xs * s, ys * s, zs * s].map(|c| quant(&u.texpos, c, &mut reg));
+            let p = DVec3::from(t.map(|c| u.texpos.fmt.to_f64(c)));
+            let tex = Texture::new(
+                "t".into(),
+                glam::DMat4::IDENTITY,
+                Parameterization::Spherical,
+                Filter::Nearest,
+                vv_scene::texture::Level { dims: [1, 1, 1], texels: vec![[0.0; 3]] },
+            );
+            let want = tex.coords(p);
+            let got = spherical(t, &u, &mut reg);
+            let b = spherical_bound(p, &u);
+            let sat = reg.get("sph_vec").and_then(|d| reg.counters(d.id)).unwrap().overflows;
+            proptest::prop_assume!(sat == 0);
+            for k in 0..3 {
+                let g = u.texcoord.fmt.to_f64(got[k]);
+                let e = circ(g, want[k]);
+                proptest::prop_assert!(e <= b[k], "{k}: {g} vs {} (err {e:e} > {:e}) at {p}", want[k], b[k]);
+            }
+        }
+    }
+
+    /// The pole, the origin and the seams: exact where the float model is.
+    #[test]
+    fn spherical_coords_at_the_poles_and_seams() {
+        let mut reg = DatapathRegistry::new();
+        let u = Units::new(&ArchConfig::baseline().datapath, &mut reg).unwrap();
+        let tc = u.texcoord.fmt;
+        let at = |p: [f64; 3], reg: &mut DatapathRegistry| {
+            let t = p.map(|c| quant(&u.texpos, c, reg));
+            spherical(t, &u, reg).map(|c| tc.to_f64(c))
+        };
+        assert_eq!(at([0.0; 3], &mut reg), [0.0; 3]);
+        // North pole: u = ½ (atan2(0, 0) = 0), v = 0, w = r.
+        let n = at([0.0, 0.5, 0.0], &mut reg);
+        assert_eq!(n[0], 0.5);
+        assert!(n[1] < 1e-4 && (n[2] - 0.5).abs() < 1e-4, "{n:?}");
+        // South pole: v = 1 wraps to 0, as in the float model.
+        let s = at([0.0, -0.5, 0.0], &mut reg);
+        assert!(circ(s[1], 0.0) < 1e-4, "{s:?}");
+        // On the equator along +x: u = ½, v = ½; along −x: u = 0 (1 wrapped).
+        let e = at([0.75, 0.0, 0.0], &mut reg);
+        assert!((e[0] - 0.5).abs() < 1e-4 && (e[1] - 0.5).abs() < 1e-4, "{e:?}");
+        let w = at([-0.75, 0.0, 0.0], &mut reg);
+        assert!(circ(w[0], 0.0) < 1e-4, "{w:?}");
+        // Every register write was counted on the converter's words.
+        for name in ["sph_vec", "sph_angle"] {
+            let d = reg.get(name).unwrap();
+            assert!(reg.range(d.id).unwrap().magnitude_bits() > 0, "{name}");
+            assert_eq!(reg.counters(d.id).unwrap().overflows, 0, "{name}");
+        }
     }
 
     /// The ray terms reproduce the camera: eye + d·r(sx, sy) is the point at eye depth d.
