@@ -254,6 +254,7 @@ fn run_reports_are_reproducible_and_complete() {
         "pipeline_finish",
         "area",
         "area_breakdown",
+        "area_datapaths",
         "error",
         "bit_exact_vs_functional",
         "host",

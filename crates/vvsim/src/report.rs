@@ -31,6 +31,8 @@ pub(crate) struct RunReport {
     pub(crate) area: f64,
     /// Per unit, kGE.
     pub(crate) area_breakdown: std::collections::BTreeMap<&'static str, f64>,
+    /// Per datapath of the arch file's `datapath` section (formats and function units), kGE.
+    pub(crate) area_datapaths: std::collections::BTreeMap<&'static str, f64>,
     pub(crate) error: ErrorReport,
     /// The cycle model's image equals the bit-true functional model's, bit for bit.
     pub(crate) bit_exact_vs_functional: bool,

@@ -204,6 +204,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         cycle: creport,
         area: area.total_kge,
         area_breakdown: area.breakdown,
+        area_datapaths: area.datapaths,
         error: ErrorReport {
             fixed_vs_float: error_between(&float.image, &fixed.image),
             float_vs_truth: truth.map(|t| error_between(&t.image, &float.image)),
