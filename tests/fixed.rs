@@ -390,8 +390,16 @@ fn spherical_texture_fixed_vs_float() {
     let b = fixed(&s, &base);
     let (p, m) = (psnr(&g.image, &b.image), max_level_diff(&g.image, &b.image));
     eprintln!("spherical: baseline {p:.2} dB max {m}");
-    assert!(p >= SPHERICAL_FLOOR.0, "spherical: {p:.2} dB < {}", SPHERICAL_FLOOR.0);
-    assert!(m <= SPHERICAL_FLOOR.1, "spherical: max {m} > {}", SPHERICAL_FLOOR.1);
+    assert!(
+        p >= SPHERICAL_FLOOR.0,
+        "spherical: {p:.2} dB < {}",
+        SPHERICAL_FLOOR.0
+    );
+    assert!(
+        m <= SPHERICAL_FLOOR.1,
+        "spherical: max {m} > {}",
+        SPHERICAL_FLOOR.1
+    );
     for name in ["sph_vec", "sph_angle"] {
         let r = &b.fixed_point[name];
         assert!(r.max_abs.unwrap() > 0.0, "{name} unused: {r:?}");

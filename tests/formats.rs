@@ -168,7 +168,11 @@ fn every_format_field_is_honoured_or_rejected() {
     // The polar converter's iteration count (not a format) moves the image as well, and
     // outside 1..=40 it is rejected.
     let fewer = with(&base, &["datapath.sph_cordic.iterations=8".to_string()]).unwrap();
-    assert_ne!(seen(&fewer, &scenes), reference, "sph_cordic.iterations has no effect");
+    assert_ne!(
+        seen(&fewer, &scenes),
+        reference,
+        "sph_cordic.iterations has no effect"
+    );
     assert!(with(&base, &["datapath.sph_cordic.iterations=0".to_string()]).is_none());
     eprintln!("{moved} field changes moved the image or a counter");
     assert!(

@@ -182,7 +182,12 @@ impl Cordic {
     /// (pre-rotation and each micro-rotation), each angle-register word (exact: binary angles
     /// wrap by design).
     #[inline]
-    pub fn vector(&self, x: i128, y: i128, mut obs: impl FnMut(Register, i128, Status)) -> Vectored {
+    pub fn vector(
+        &self,
+        x: i128,
+        y: i128,
+        mut obs: impl FnMut(Register, i128, Status),
+    ) -> Vectored {
         if x == 0 && y == 0 {
             return Vectored {
                 angle: 0,
@@ -251,7 +256,9 @@ impl Cordic {
         let n = self.cfg.iterations as f64;
         let conv = pow2(-(self.cfg.iterations as i32 - 1)).atan();
         let per = if len > 0.0 {
-            (std::f64::consts::SQRT_2 * self.delta() / len).min(1.0).asin()
+            (std::f64::consts::SQRT_2 * self.delta() / len)
+                .min(1.0)
+                .asin()
         } else {
             std::f64::consts::FRAC_PI_2
         };
@@ -269,7 +276,8 @@ impl Cordic {
     pub fn magnitude_bound(&self, len: f64) -> f64 {
         let k = self.gain();
         let e = self.angle_bound_rad(len).min(std::f64::consts::PI);
-        k * len * (1.0 - e.cos()) + std::f64::consts::SQRT_2 * self.cfg.iterations as f64 * self.delta() * k
+        k * len * (1.0 - e.cos())
+            + std::f64::consts::SQRT_2 * self.cfg.iterations as f64 * self.delta() * k
     }
 }
 

@@ -44,10 +44,10 @@
 //! ```
 
 pub mod arith;
+pub mod cordic;
 mod counters;
 mod format;
 mod fx;
-pub mod cordic;
 pub mod lut;
 mod wide;
 

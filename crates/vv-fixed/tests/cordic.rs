@@ -84,7 +84,10 @@ fn baseline_unit_error_and_bound() {
         let x = vf.from_f64(len * a.cos()).unwrap().0;
         let y = vf.from_f64(len * a.sin()).unwrap().0;
         let (ea, ba, em, bm) = measure(&c, x, y).unwrap();
-        assert!(ea <= ba && em <= bm, "({x}, {y}): {ea:e}/{ba:e} {em:e}/{bm:e}");
+        assert!(
+            ea <= ba && em <= bm,
+            "({x}, {y}): {ea:e}/{ba:e} {em:e}/{bm:e}"
+        );
         worst = worst.max(ea);
         ratio = ratio.max(ea / ba);
         mratio = mratio.max(em / bm);
@@ -114,5 +117,8 @@ fn iterations_buy_accuracy() {
             .fold(0.0, f64::max)
     };
     let (w8, w16, w24) = (worst(8), worst(16), worst(24));
-    assert!(w8 > 50.0 * w16 && w16 > 50.0 * w24, "{w8:e} {w16:e} {w24:e}");
+    assert!(
+        w8 > 50.0 * w16 && w16 > 50.0 * w24,
+        "{w8:e} {w16:e} {w24:e}"
+    );
 }

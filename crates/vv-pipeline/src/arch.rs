@@ -514,7 +514,10 @@ impl ArchConfig {
         if d.sph_vec.total_bits > 96 {
             return fail(
                 &["datapath", "sph_vec", "total_bits"],
-                format!("{} exceeds 96 (the polar converter model's limit)", d.sph_vec.total_bits),
+                format!(
+                    "{} exceeds 96 (the polar converter model's limit)",
+                    d.sph_vec.total_bits
+                ),
             );
         }
         let sa = &d.sph_angle;
@@ -530,7 +533,10 @@ impl ArchConfig {
         if !(2..=62).contains(&sa.frac_bits) {
             return fail(
                 &["datapath", "sph_angle", "frac_bits"],
-                format!("a binary angle needs 2..=62 fraction bits (got {})", sa.frac_bits),
+                format!(
+                    "a binary angle needs 2..=62 fraction bits (got {})",
+                    sa.frac_bits
+                ),
             );
         }
         if sa.overflow != Overflow::Wrap {

@@ -661,7 +661,10 @@ mod tests {
         assert!(circ(s[1], 0.0) < 1e-4, "{s:?}");
         // On the equator along +x: u = ½, v = ½; along −x: u = 0 (1 wrapped).
         let e = at([0.75, 0.0, 0.0], &mut reg);
-        assert!((e[0] - 0.5).abs() < 1e-4 && (e[1] - 0.5).abs() < 1e-4, "{e:?}");
+        assert!(
+            (e[0] - 0.5).abs() < 1e-4 && (e[1] - 0.5).abs() < 1e-4,
+            "{e:?}"
+        );
         let w = at([-0.75, 0.0, 0.0], &mut reg);
         assert!(circ(w[0], 0.0) < 1e-4, "{w:?}");
         // Every register write was counted on the converter's words.
