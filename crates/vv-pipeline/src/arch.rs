@@ -646,5 +646,35 @@ mod tests {
             e.contains("datapath.coeff.frac_bits") && e.contains("integer bit"),
             "{e}"
         );
+        // The polar converter: a binary angle wraps and has no integer bit; 1..=40 iterations.
+        let angle = "sph_angle: (total_bits: 25, frac_bits: 24, signed: true, rounding: HalfEven, overflow: Wrap)";
+        for (by, field) in [
+            (
+                angle.replace("Wrap", "Saturate"),
+                "datapath.sph_angle.overflow",
+            ),
+            (angle.replace("25", "26"), "datapath.sph_angle.total_bits"),
+            (
+                angle.replace("signed: true", "signed: false"),
+                "datapath.sph_angle.signed",
+            ),
+        ] {
+            let e = with(angle, &by).unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        }
+        let e = with(
+            "sph_cordic: (iterations: 18)",
+            "sph_cordic: (iterations: 0)",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("datapath.sph_cordic.iterations"), "{e}");
+        let e = with(
+            "sph_vec: (total_bits: 40, frac_bits: 30, signed: true",
+            "sph_vec: (total_bits: 31, frac_bits: 30, signed: true",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("datapath.sph_vec.frac_bits"), "{e}");
     }
 }
