@@ -10,6 +10,8 @@
 //!   formats whose overflow / saturation / wrap / rounding events are counted
 //!   cheaply, and whose result ranges are recorded ([`DpRange`]), so a report
 //!   can say where precision ran out and how many bits each word needs.
+//! * [`cordic`] — a vectoring CORDIC (atan2 and magnitude by shifts and adds, binary
+//!   angles) with a configurable iteration count and a stated error bound.
 //! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -42,6 +44,7 @@
 //! ```
 
 pub mod arith;
+pub mod cordic;
 mod counters;
 mod format;
 mod fx;
