@@ -260,7 +260,7 @@ pub fn longest_wait(setup: &Setup<'_>) -> u64 {
             * line_bytes
                 .max(tile_bytes)
                 .div_ceil(u64::from(u.memory.bytes_per_cycle));
-    let quadrics: u64 = root.objs.iter().map(|e| e.q.len() as u64).sum();
+    let quadrics: u64 = root.objs.iter().map(|e| e.quadric_count() as u64).sum();
     let expand = (8 * 10 * quadrics).div_ceil(u64::from(u.subdivision.coeff_updates_per_cycle))
         + (root.objs.len() as u64).div_ceil(u64::from(u.subdivision.centre_evals_per_cycle));
     let bounds =

@@ -1,7 +1,11 @@
 //! What travels on the links, and how many words each item takes (links and the node stack
 //! are sized in words: `docs/ARCHITECTURES.md`, "Words"). One enum for the whole model so
-//! that one engine hosts every unit; big payloads are boxed so a link slot stays small.
+//! that one engine hosts every unit. Nothing on a link is boxed: a message is moved into and
+//! out of the link's preallocated slots, so sending one allocates nothing (a node's object
+//! mask and quadrics are its two buffers, which travel with it and are reused by the
+//! subdivision stage's node pool; the root, sent once per walk, is shared).
 
+use std::sync::Arc;
 use vv_pipeline::functional::{Leaf, Medium, Node};
 
 /// A leaf item on its way to the accumulator: the leaf, then what the texture unit and the
@@ -18,14 +22,20 @@ pub struct Work {
 }
 
 impl Work {
-    pub fn new(leaf: Leaf) -> Box<Work> {
-        Box::new(Work {
+    pub fn new(leaf: Leaf) -> Work {
+        Work {
             leaf,
             medium: None,
             colour: [0; 3],
             shaded: false,
-        })
+        }
     }
+}
+
+/// The root node as the setup unit sends it, shared by every walk (a pipeline copies it
+/// into a node of its own pool).
+fn shared_node<S: serde::Serializer>(n: &Arc<Node>, s: S) -> Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&**n, s)
 }
 
 /// Words of a leaf item: pixel, depth pair and object mask (4) for a segment, pixel, depth
@@ -45,7 +55,11 @@ pub fn work_words(w: &Work) -> u32 {
 pub enum Msg {
     /// Setup → subdivision: the root node (objects culled at setup left out) and, under the
     /// dynamic mapping, the tile to walk it for.
-    Root { node: Box<Node>, tile: Option<u32> },
+    Root {
+        #[serde(serialize_with = "shared_node")]
+        node: Arc<Node>,
+        tile: Option<u32>,
+    },
     /// Subdivision → setup: the next tile, please (dynamic mapping).
     TileRequest,
     /// Setup → subdivision: every tile has been handed out.
@@ -54,15 +68,15 @@ pub enum Msg {
     /// (dynamic mapping: the accumulator learns which tiles it resolves).
     TileStart { tile: u32 },
     /// Subdivision → evaluator: a node to test, tagged with its stack slot.
-    Test { slot: u64, node: Box<Node> },
+    Test { slot: u64, node: Node },
     /// Evaluator → subdivision: the tested node and its classes.
     Tested {
         slot: u64,
-        node: Box<Node>,
+        node: Node,
         result: vv_pipeline::functional::Tested,
     },
     /// Subdivision → texture → shader → accumulator.
-    Work(Box<Work>),
+    Work(Work),
     /// The end of a pipeline's frame, behind its last leaf.
     EndOfFrame,
     /// Accumulator → subdivision: pixel (x, y) is done.
@@ -82,9 +96,8 @@ impl Msg {
     pub fn words(&self) -> u32 {
         match self {
             // The tile of a root travels in the header's tag word.
-            Msg::Root { node: n, .. } | Msg::Test { node: n, .. } | Msg::Tested { node: n, .. } => {
-                n.words()
-            }
+            Msg::Root { node, .. } => node.words(),
+            Msg::Test { node, .. } | Msg::Tested { node, .. } => node.words(),
             Msg::Work(w) => work_words(w),
             Msg::EndOfFrame
             | Msg::Done { .. }
@@ -102,7 +115,7 @@ impl Msg {
 mod tests {
     use super::*;
     use vv_pipeline::datapath::evaluator::FxQuadric;
-    use vv_pipeline::functional::{Entry, Leaf, Medium, Tested};
+    use vv_pipeline::functional::{Leaf, Media, Medium, Tested};
 
     /// One item of every message variant, with every optional part present. The match has
     /// no wildcard: a new variant does not compile until it is added here.
@@ -114,26 +127,15 @@ mod tests {
             exp: -3,
             err: 2,
         };
-        let node = Box::new(Node {
-            x0: 1,
-            y0: 2,
-            size: 4,
-            z0: 0,
-            z1: 16,
-            objs: vec![Entry {
-                id: 0,
-                inside: false,
-                outside: false,
-                q: vec![q, q],
-            }],
-        });
+        let mut node = Node::new(1, 2, 4, 0, 16);
+        node.push_object(0, false, false, &[q, q]);
         let seg = Leaf::Segment {
             pixel: 3,
             x: 1,
             y: 2,
             z2a: 4,
             z2b: 8,
-            media: vec![0, 1],
+            media: Media::of(&[0, 1]),
         };
         let hit = Leaf::Hit {
             pixel: 3,
@@ -153,7 +155,7 @@ mod tests {
         shaded.shaded = true;
         let all = vec![
             Msg::Root {
-                node: node.clone(),
+                node: Arc::new(node.clone()),
                 tile: Some(2),
             },
             Msg::TileRequest,

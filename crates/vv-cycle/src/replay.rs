@@ -279,9 +279,9 @@ pub fn check_items(setup: &Setup<'_>, streams: &[Vec<Item>]) -> Result<(), Strin
                             if z2a >= z2b || *z2b > zmax {
                                 return bad(format!("segment depths {z2a}..{z2b} off the grid"));
                             }
-                            if let Some(&m) = media
+                            if let Some(m) = media
                                 .iter()
-                                .find(|&&m| m >= objs.len() || objs[m].material.is_opaque())
+                                .find(|&m| m >= objs.len() || objs[m].material.is_opaque())
                             {
                                 return bad(format!("object {m} is not a medium of the scene"));
                             }

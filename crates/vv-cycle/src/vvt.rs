@@ -20,7 +20,7 @@
 //! | … | body: `items` items ([`Encoder::item`]) |
 
 use crate::msg::{Msg, Work};
-use vv_pipeline::functional::{Leaf, Medium};
+use vv_pipeline::functional::{Leaf, Media, Medium};
 
 /// The first eight bytes of every trace.
 pub const MAGIC: [u8; 8] = *b"VVTRACE\x1a";
@@ -266,7 +266,7 @@ pub fn get_colour(r: &mut Reader<'_>) -> Result<[i128; 3], TraceError> {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Prev {
     xy: (u32, u32),
-    media: Vec<usize>,
+    media: Media,
     /// Per pixel (row-major), the depth (half steps) its last leaf ended at.
     end: Vec<u64>,
 }
@@ -276,7 +276,7 @@ impl Prev {
     pub fn new(pixels: usize) -> Self {
         Prev {
             xy: (0, 0),
-            media: Vec::new(),
+            media: Media::default(),
             end: vec![0; pixels],
         }
     }
@@ -335,10 +335,10 @@ pub fn put_leaf(out: &mut Vec<u8>, prev: &mut Prev, l: &Leaf) -> u8 {
             flags |= F_SAME_MEDIA;
         } else {
             put_varint(out, media.len() as u128);
-            for &m in media {
+            for m in media.iter() {
                 put_varint(out, m as u128);
             }
-            prev.media.clone_from(media);
+            prev.media = *media;
         }
     }
     flags
@@ -388,9 +388,24 @@ pub fn get_leaf(
         if n > 1 << 16 {
             return Err(r.bad(format!("{n} media in one segment")));
         }
-        prev.media = (0..n)
-            .map(|_| r.small("medium"))
-            .collect::<Result<Vec<usize>, _>>()?;
+        // Written in ascending order, each at most once (a node's object mask).
+        let mut media = Media::default();
+        let mut last = None;
+        for _ in 0..n {
+            let m: usize = r.small("medium")?;
+            if m >= 64 {
+                return Err(r.bad(format!("medium {m} beyond the 64 objects of a scene")));
+            }
+            if last.is_some_and(|l| m <= l) {
+                return Err(r.bad(format!(
+                    "media not in ascending order ({m} after {})",
+                    last.unwrap_or(0)
+                )));
+            }
+            last = Some(m);
+            media.insert(m);
+        }
+        prev.media = media;
     }
     Ok(Leaf::Segment {
         pixel,
@@ -398,7 +413,7 @@ pub fn get_leaf(
         y,
         z2a: start,
         z2b,
-        media: prev.media.clone(),
+        media: prev.media,
     })
 }
 
@@ -463,12 +478,12 @@ pub fn get_msg(r: &mut Reader<'_>, prev: &mut Prev, width: u32) -> Result<Msg, T
             if tag & !(F_ALL | 3) != 0 {
                 return Err(r.bad(format!("unknown item flags {tag:#x}")));
             }
-            Ok(Msg::Work(Box::new(Work {
+            Ok(Msg::Work(Work {
                 leaf,
                 medium,
                 colour,
                 shaded,
-            })))
+            }))
         }
         K_TILE_START if tag == K_TILE_START => Ok(Msg::TileStart {
             tile: r.small("tile")?,
@@ -724,7 +739,7 @@ mod tests {
             y: 1,
             z2a: 10,
             z2b: 4000,
-            media: vec![0, 2],
+            media: Media::of(&[0, 2]),
         };
         let hit = Leaf::Hit {
             pixel: 5,
@@ -767,7 +782,7 @@ mod tests {
                     y: 1,
                     z2a: 4000,
                     z2b: 4100,
-                    media: vec![0, 2],
+                    media: Media::of(&[0, 2]),
                 })),
             },
             Item {
@@ -842,11 +857,47 @@ mod tests {
                 y: 1,
                 z2a: 1000 + 2 * k,
                 z2b: 1002 + 2 * k,
-                media: vec![3],
+                media: Media::of(&[3]),
             };
             assert!(e.item(50 + 3 * k, 0, &Msg::Work(Work::new(leaf))));
         }
         assert!(e.body.len() < 3 * 100 + 10, "{} bytes", e.body.len());
+    }
+
+    /// A segment's media are an object mask: listed ascending, below 64; a trace listing
+    /// them otherwise is refused, naming why.
+    #[test]
+    fn media_out_of_order_or_beyond_the_mask_are_refused() {
+        let seg = |ids: &[u128]| {
+            let mut b = vec![K_SEGMENT];
+            put_signed(&mut b, 1); // x
+            put_signed(&mut b, 0); // y
+            put_varint(&mut b, 4); // z2a
+            put_signed(&mut b, 2); // z2b − z2a
+            put_varint(&mut b, ids.len() as u128);
+            for &m in ids {
+                put_varint(&mut b, m);
+            }
+            b
+        };
+        let get = |b: &[u8]| get_msg(&mut Reader::new(b, "t"), &mut Prev::new(32), 8);
+        let Ok(Msg::Work(w)) = get(&seg(&[0, 2, 63])) else {
+            panic!("an ascending list decodes");
+        };
+        let Leaf::Segment { media, .. } = w.leaf else {
+            panic!("a segment");
+        };
+        assert_eq!(media.iter().collect::<Vec<_>>(), [0, 2, 63]);
+        for (ids, why) in [
+            (&[2, 0][..], "ascending"),
+            (&[1, 1][..], "ascending"),
+            (&[64][..], "beyond the 64 objects"),
+        ] {
+            match get(&seg(ids)) {
+                Err(TraceError::Corrupted(m)) => assert!(m.contains(why), "{ids:?}: {m}"),
+                other => panic!("{ids:?}: {other:?}"),
+            }
+        }
     }
 
     #[test]

@@ -363,16 +363,13 @@ fn node_of(s: &Setup<'_>, b: usize) -> Node {
 }
 
 fn test_msg(slot: u64, node: Node) -> Msg {
-    Msg::Test {
-        slot,
-        node: Box::new(node),
-    }
+    Msg::Test { slot, node }
 }
 
 /// The root as the setup unit sends it under a static mapping.
 fn root_msg(root: &Node) -> Msg {
     Msg::Root {
-        node: Box::new(root.clone()),
+        node: std::sync::Arc::new(root.clone()),
         tile: None,
     }
 }

@@ -47,7 +47,7 @@ fn main() {
                 })
                 .collect();
             let (flo, fhi) = fq[0].bounds();
-            let q = &e.q[0];
+            let q = &before.quadrics(e)[0];
             let s = cf.resolution() * 2f64.powi(-q.exp);
             let (lo, hi) =
                 vv_pipeline::datapath::evaluator::bounds(q, &setup.u, &mut vv_fixed::NoCount);

@@ -70,8 +70,8 @@ impl FixedPointSummary {
 }
 
 /// An object in a node's mask: known inside (no coefficients), or possibly crossing with its
-/// base and perturbation quadrics in the node's local coordinates.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// base and perturbation quadrics in the node's local coordinates ([`Node::quadrics`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Entry {
     pub id: usize,
     pub inside: bool,
@@ -79,11 +79,27 @@ pub struct Entry {
     /// off: its coefficients are still carried and tested, its classes are ignored (outside
     /// a node is outside every part of it).
     pub outside: bool,
-    pub q: Vec<FxQuadric>,
+    /// Its quadrics in the node's flat list: the first one's index and how many (0 once
+    /// known inside).
+    start: u32,
+    len: u32,
 }
 
-/// A node: a square of `size` pixels at (x0, y0) times depths [z0, z1) of the depth grid.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+impl Entry {
+    /// Quadrics carried for this object (1 + perturbations; 0 once known inside).
+    pub fn quadric_count(&self) -> usize {
+        self.len as usize
+    }
+
+    fn range(&self) -> std::ops::Range<usize> {
+        self.start as usize..(self.start + self.len) as usize
+    }
+}
+
+/// A node: a square of `size` pixels at (x0, y0) times depths [z0, z1) of the depth grid,
+/// with its object mask `objs` and the objects' quadrics in one flat list (two buffers per
+/// node whatever its objects, reused through a [`NodePool`]: no allocation per node).
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct Node {
     pub x0: u32,
     pub y0: u32,
@@ -91,9 +107,64 @@ pub struct Node {
     pub z0: u64,
     pub z1: u64,
     pub objs: Vec<Entry>,
+    /// Every entry's quadrics, at its `start..start + len` (an entry found inside leaves
+    /// its quadrics unused here until the node is recycled).
+    quads: Vec<FxQuadric>,
+}
+
+/// Nodes are equal when their boxes and masks are, each object with the same quadrics
+/// (wherever they sit in the flat list).
+impl PartialEq for Node {
+    fn eq(&self, o: &Node) -> bool {
+        (self.x0, self.y0, self.size, self.z0, self.z1) == (o.x0, o.y0, o.size, o.z0, o.z1)
+            && self.objs.len() == o.objs.len()
+            && self.objs.iter().zip(&o.objs).all(|(a, b)| {
+                (a.id, a.inside, a.outside) == (b.id, b.inside, b.outside)
+                    && self.quadrics(a) == o.quadrics(b)
+            })
+    }
 }
 
 impl Node {
+    /// An empty node (no objects) at the given box.
+    pub fn new(x0: u32, y0: u32, size: u32, z0: u64, z1: u64) -> Node {
+        Node {
+            x0,
+            y0,
+            size,
+            z0,
+            z1,
+            ..Node::default()
+        }
+    }
+
+    /// Appends object `id` to the mask with its quadrics `q`.
+    pub fn push_object(&mut self, id: usize, inside: bool, outside: bool, q: &[FxQuadric]) {
+        let start = self.quads.len() as u32;
+        self.quads.extend_from_slice(q);
+        self.objs.push(Entry {
+            id,
+            inside,
+            outside,
+            start,
+            len: q.len() as u32,
+        });
+    }
+
+    /// The quadrics the node carries for its entry `e`.
+    pub fn quadrics(&self, e: &Entry) -> &[FxQuadric] {
+        &self.quads[e.range()]
+    }
+
+    /// Makes this node a copy of `o`, reusing its buffers.
+    pub fn copy_from(&mut self, o: &Node) {
+        (self.x0, self.y0, self.size, self.z0, self.z1) = (o.x0, o.y0, o.size, o.z0, o.z1);
+        self.objs.clear();
+        self.objs.extend_from_slice(&o.objs);
+        self.quads.clear();
+        self.quads.extend_from_slice(&o.quads);
+    }
+
     /// Whether the evaluator has anything to test (some object not known inside).
     pub fn needs_test(&self) -> bool {
         self.objs.iter().any(|e| !e.inside)
@@ -102,7 +173,7 @@ impl Node {
     /// Words of the node on a link or in the node stack: a 4-word header (square, depth
     /// range, tag), one word per object of the mask, ten per quadric carried (A, b, c).
     pub fn words(&self) -> u32 {
-        let q: usize = self.objs.iter().map(|e| e.q.len()).sum();
+        let q: usize = self.objs.iter().map(Entry::quadric_count).sum();
         (4 + self.objs.len() + 10 * q).min(u32::MAX as usize) as u32
     }
 
@@ -111,8 +182,92 @@ impl Node {
         self.objs
             .iter()
             .filter(|e| !e.inside)
-            .map(|e| e.q.len() as u64)
+            .map(|e| e.len as u64)
             .sum()
+    }
+}
+
+/// Spare nodes whose buffers are reused: a model takes its children from here and gives
+/// back every node it is done with, so after setup no node allocates (the node stack is a
+/// fixed memory in the hardware too). [`Setup::node_pool`] preallocates one sized for the
+/// frame; an empty pool works too, allocating until it has seen the most nodes alive.
+#[derive(Debug, Default)]
+pub struct NodePool {
+    free: Vec<Node>,
+}
+
+impl NodePool {
+    /// A node with no objects (its buffers from an earlier node when there is one).
+    pub fn take(&mut self) -> Node {
+        self.free.pop().unwrap_or_default()
+    }
+
+    /// Gives `n`'s buffers back for a later [`NodePool::take`].
+    pub fn give(&mut self, mut n: Node) {
+        n.objs.clear();
+        n.quads.clear();
+        self.free.push(n);
+    }
+
+    /// Nodes waiting to be reused.
+    pub fn spare(&self) -> usize {
+        self.free.len()
+    }
+}
+
+/// The objects of a segment as a mask, bit i for object i (a scene has at most
+/// [`vv_scene::MAX_OBJECTS`] = 64 objects): the hardware's object mask, and no allocation
+/// per segment. Listed in ascending id order, the order of a node's mask.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Media(u64);
+
+const _: () = assert!(vv_scene::MAX_OBJECTS <= 64, "Media is a 64-bit mask");
+
+impl Media {
+    /// The mask of `ids` (each below 64).
+    pub fn of(ids: &[usize]) -> Media {
+        let mut m = Media::default();
+        for &i in ids {
+            m.insert(i);
+        }
+        m
+    }
+
+    /// Adds object `id` (below 64).
+    pub fn insert(&mut self, id: usize) {
+        assert!(id < 64, "object {id} beyond the object mask");
+        self.0 |= 1 << id;
+    }
+
+    pub fn contains(&self, id: usize) -> bool {
+        id < 64 && self.0 >> id & 1 == 1
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.count_ones() as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+
+    /// The object ids, ascending.
+    pub fn iter(&self) -> impl Iterator<Item = usize> {
+        let mut m = self.0;
+        std::iter::from_fn(move || {
+            (m != 0).then(|| {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                i
+            })
+        })
+    }
+}
+
+/// As the list of object ids.
+impl Serialize for Media {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter())
     }
 }
 
@@ -126,7 +281,7 @@ pub enum Leaf {
         y: u32,
         z2a: u64,
         z2b: u64,
-        media: Vec<usize>,
+        media: Media,
     },
     /// An opaque hit of object `id` at half-step depth z2.
     Hit {
@@ -313,29 +468,52 @@ impl<'a> Setup<'a> {
         let zmax = 1u64 << self.arch.algorithm.depth_bits;
         let half = side as f64 / 2.0;
         let (c, h) = (DVec3::new(half, half, 0.5), DVec3::new(half, half, 0.5));
-        let mut objs = Vec::new();
+        let mut node = Node::new(0, 0, side, 0, zmax);
+        let mut q = Vec::new();
         for id in (0..self.objects.len()).filter(|&id| !self.culled[id]) {
-            let mut q = Vec::new();
+            q.clear();
             for m in &self.objects[id].quadrics {
                 let l = LocalQuadric::from_screen(m, c, h);
                 let fx = ev::quantise(&l, &self.u, sink);
                 q.push(if side == 1 { ev::centre_ray(&fx) } else { fx });
             }
-            objs.push(Entry {
-                id,
-                inside: false,
-                outside: false,
-                q,
+            node.push_object(id, false, false, &q);
+        }
+        node
+    }
+
+    /// A pool of `nodes` nodes, each with room for every object of the root and its
+    /// quadrics (no node below the root carries more), so that a traversal keeping at most
+    /// that many nodes alive never allocates one. Fewer are preallocated when that would
+    /// take more than 16 MiB (the rest allocate once, on first use).
+    pub fn node_pool(&self, nodes: usize) -> NodePool {
+        let live: Vec<usize> = (0..self.objects.len())
+            .filter(|&id| !self.culled[id])
+            .collect();
+        let quads: usize = live.iter().map(|&id| self.objects[id].quadrics.len()).sum();
+        let bytes = live.len() * std::mem::size_of::<Entry>()
+            + quads * std::mem::size_of::<FxQuadric>()
+            + std::mem::size_of::<Node>();
+        let n = nodes.min((16 << 20) / bytes.max(1)).max(1);
+        let mut pool = NodePool {
+            free: Vec::with_capacity(nodes),
+        };
+        for _ in 0..n {
+            pool.free.push(Node {
+                objs: Vec::with_capacity(live.len()),
+                quads: Vec::with_capacity(quads),
+                ..Node::default()
             });
         }
-        Node {
-            x0: 0,
-            y0: 0,
-            size: side,
-            z0: 0,
-            z1: zmax,
-            objs,
-        }
+        pool
+    }
+
+    /// The most nodes a depth-first traversal keeps waiting at once: at most 7 siblings
+    /// per level of a path from the root (xy levels and depth levels, each split at most
+    /// 8 ways), plus one expansion's 8 children.
+    pub fn max_pending_nodes(&self) -> usize {
+        let depth = (self.levels + self.arch.algorithm.depth_bits + 1) as usize;
+        7 * depth + 8 + 1
     }
 
     fn geometry(&self, node: &Node) -> (DVec3, DVec3) {
@@ -347,9 +525,11 @@ impl<'a> Setup<'a> {
         w4_range(self.g, c, h)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn classify<S: EventSink>(
         &self,
         e: &Entry,
+        q: &[FxQuadric],
         w4: (f64, f64),
         widen: bool,
         sink: &mut S,
@@ -357,7 +537,7 @@ impl<'a> Setup<'a> {
     ) -> Class {
         let o = &self.objects[e.id];
         n.tests += 1;
-        n.quadric_bounds += e.q.len() as u64;
+        n.quadric_bounds += q.len() as u64;
         let mode = self.arch.algorithm.w_mode;
         // On the stack: this runs once per node×object test.
         let mut factors = [(0.0, 0.0); vv_scene::MAX_PERTURBATIONS];
@@ -373,7 +553,7 @@ impl<'a> Setup<'a> {
             };
         }
         let k = o.amplitudes.len();
-        let (lo, hi) = ev::free_form_range_widened(&e.q, &factors[..k], widen, &self.u, sink);
+        let (lo, hi) = ev::free_form_range_widened(q, &factors[..k], widen, &self.u, sink);
         ev::classify(lo, hi)
     }
 
@@ -388,7 +568,12 @@ impl<'a> Setup<'a> {
                 WMode::Centre => o.w4_centre[i],
             };
         }
-        ev::free_form_centre(&e.q, &factors[..o.amplitudes.len()], &self.u, sink)
+        ev::free_form_centre(
+            node.quadrics(e),
+            &factors[..o.amplitudes.len()],
+            &self.u,
+            sink,
+        )
     }
 
     /// The evaluator's step: the interval test of every object not known inside; outside
@@ -407,12 +592,13 @@ impl<'a> Setup<'a> {
         // range widened by the error register (docs/FIXED_POINT.md, "The final decision").
         let widen = !(self.arch.datapath.nominal_final && node.size == 1 && node.z1 - node.z0 == 1);
         let mut live = 0;
-        node.objs.retain_mut(|e| {
+        let Node { objs, quads, .. } = node;
+        objs.retain_mut(|e| {
             if e.inside {
                 live += 1;
                 return true;
             }
-            let class = self.classify(e, w4, widen, sink, n);
+            let class = self.classify(e, &quads[e.range()], w4, widen, sink, n);
             if e.outside {
                 // Tested again (the cost of not culling); still outside.
                 return true;
@@ -431,7 +617,7 @@ impl<'a> Setup<'a> {
                 }
                 Class::Inside => {
                     e.inside = true;
-                    e.q.clear();
+                    e.len = 0;
                     true
                 }
                 Class::Crossing => {
@@ -453,6 +639,7 @@ impl<'a> Setup<'a> {
     /// most a segment then a hit, for one pixel) or its children in front-to-back order,
     /// appended to `leaves` or `children`. Children outside the image are not made;
     /// `keep(x0, y0, size)` can refuse others (a pipeline keeps only its own tiles).
+    /// [`Setup::expand_pooled`] without reusing nodes.
     #[allow(clippy::too_many_arguments)]
     pub fn expand<S: EventSink>(
         &self,
@@ -461,6 +648,39 @@ impl<'a> Setup<'a> {
         keep: impl Fn(u32, u32, u32) -> bool,
         sink: &mut S,
         n: &mut Counters,
+        children: &mut Vec<Node>,
+        leaves: &mut Vec<Leaf>,
+    ) {
+        let mut pool = NodePool::default();
+        self.expand_pooled(node, crossing, keep, sink, n, &mut pool, children, leaves);
+    }
+
+    /// [`Setup::expand`] taking the children from `pool` and giving `node` back to it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn expand_pooled<S: EventSink>(
+        &self,
+        node: Node,
+        crossing: bool,
+        keep: impl Fn(u32, u32, u32) -> bool,
+        sink: &mut S,
+        n: &mut Counters,
+        pool: &mut NodePool,
+        children: &mut Vec<Node>,
+        leaves: &mut Vec<Leaf>,
+    ) {
+        self.expand_into(&node, crossing, keep, sink, n, pool, children, leaves);
+        pool.give(node);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn expand_into<S: EventSink>(
+        &self,
+        node: &Node,
+        crossing: bool,
+        keep: impl Fn(u32, u32, u32) -> bool,
+        sink: &mut S,
+        n: &mut Counters,
+        pool: &mut NodePool,
         children: &mut Vec<Node>,
         leaves: &mut Vec<Leaf>,
     ) {
@@ -477,7 +697,7 @@ impl<'a> Setup<'a> {
         }
         let must_split_z = crossing || (!cfg.uniform_segments && translucent_inside);
         if pixel && (finest || !must_split_z) {
-            self.leaf(&node, crossing, sink, n, leaves);
+            self.leaf(node, crossing, sink, n, leaves);
             return;
         }
         let zs: &[Half] = if must_split_z && !finest {
@@ -505,29 +725,22 @@ impl<'a> Setup<'a> {
                         Half::Keep => (node.z0, node.z1),
                     };
                     let to_ray = !pixel && half_size == 1;
-                    let mut objs = Vec::with_capacity(node.objs.len());
+                    let mut child = pool.take();
+                    (child.x0, child.y0, child.size, child.z0, child.z1) =
+                        (x0, y0, half_size, z0, z1);
                     for e in &node.objs {
-                        n.coeff_updates += 10 * e.q.len() as u64;
-                        let mut q = Vec::with_capacity(e.q.len());
-                        for fq in &e.q {
+                        let q = node.quadrics(e);
+                        n.coeff_updates += 10 * q.len() as u64;
+                        let start = child.quads.len() as u32;
+                        for fq in q {
                             let c = ev::child(fq, [sx, sy, sz], &self.u, sink);
-                            q.push(if to_ray { ev::centre_ray(&c) } else { c });
+                            child
+                                .quads
+                                .push(if to_ray { ev::centre_ray(&c) } else { c });
                         }
-                        objs.push(Entry {
-                            id: e.id,
-                            inside: e.inside,
-                            outside: e.outside,
-                            q,
-                        });
+                        child.objs.push(Entry { start, ..*e });
                     }
-                    children.push(Node {
-                        x0,
-                        y0,
-                        size: half_size,
-                        z0,
-                        z1,
-                        objs,
-                    });
+                    children.push(child);
                 }
             }
         }
@@ -563,7 +776,7 @@ impl<'a> Setup<'a> {
                 hit = Some((id, node.z0 + node.z1));
             }
         }
-        let mut media = Vec::new();
+        let mut media = Media::default();
         for e in &node.objs {
             if self.opaque[e.id] || e.outside {
                 continue;
@@ -572,7 +785,7 @@ impl<'a> Setup<'a> {
                 n.centre_evals += 1;
             }
             if e.inside || self.centre_value(e, node, sink) >= 0 {
-                media.push(e.id);
+                media.insert(e.id);
             }
         }
         let pixel = (node.y0 * self.width + node.x0) as usize;
@@ -606,9 +819,9 @@ impl<'a> Setup<'a> {
 
     /// Whether media `media` of a segment are textured (the texture unit's work), and which
     /// textures they read.
-    pub fn textures_of<'m>(&'m self, media: &'m [usize]) -> impl Iterator<Item = usize> + 'm {
+    pub fn textures_of(&self, media: Media) -> impl Iterator<Item = usize> + '_ {
         let objs = &self.scene.objects;
-        media.iter().filter_map(move |&id| match objs[id].material {
+        media.iter().filter_map(move |id| match objs[id].material {
             vv_scene::Material::Translucent { texture, .. } => texture,
             _ => None,
         })
@@ -650,7 +863,7 @@ impl<'a> Setup<'a> {
             y,
             z2a,
             z2b,
-            ref media,
+            media,
         } = *leaf
         else {
             return;
@@ -673,14 +886,14 @@ impl<'a> Setup<'a> {
             y,
             z2a,
             z2b,
-            ref media,
+            media,
         } = *leaf
         else {
             return None;
         };
         let (mid, len) = self.segment_depths(pixel, z2a, z2b, sink);
         let mut mix = texture::Mix::default();
-        for &id in media {
+        for id in media.iter() {
             let Some(mc) = &self.media[id] else {
                 continue;
             };
@@ -768,13 +981,15 @@ pub fn render_observed<O: EventSink>(
         done: vec![false; n],
         tree: DoneTree::new(setup.levels, setup.width, setup.height),
         n: Counters::default(),
-        children: Vec::new(),
-        leaves: Vec::new(),
+        pool: setup.node_pool(setup.max_pending_nodes()),
+        stack: Vec::with_capacity(setup.max_pending_nodes()),
+        children: Vec::with_capacity(8),
+        leaves: Vec::with_capacity(2),
         reg: (reg, observer),
         setup: &setup,
     };
     let root = setup.root(&mut f.reg);
-    f.visit(root);
+    f.run(root);
     let mut image = Frame::new(setup.width, setup.height);
     for i in 0..n {
         image.rgb[i] = setup.resolve(&f.px[i], &mut f.reg);
@@ -795,46 +1010,64 @@ struct Functional<'s, 'a, O: EventSink> {
     done: Vec<bool>,
     tree: DoneTree,
     n: Counters,
+    /// Nodes waiting to be visited, the next on top (the recursion of a depth-first walk).
+    stack: Vec<Node>,
+    /// Spare nodes: children are taken from here, visited nodes go back.
+    pool: NodePool,
     /// Scratch buffers reused by every expansion.
     children: Vec<Node>,
     leaves: Vec<Leaf>,
 }
 
 impl<O: EventSink> Functional<'_, '_, O> {
+    /// Visits `root` and everything below it, depth first, front to back: a node's leaves
+    /// are delivered when it is expanded, then its children are visited in order, each with
+    /// everything below it before the next.
+    fn run(&mut self, root: Node) {
+        self.stack.push(root);
+        while let Some(node) = self.stack.pop() {
+            self.visit(node);
+            // Front child on top.
+            while let Some(c) = self.children.pop() {
+                self.stack.push(c);
+            }
+        }
+    }
+
+    /// One node: the done test, its test, and its expansion (leaves delivered, children
+    /// left in `children`).
     fn visit(&mut self, mut node: Node) {
         self.n.nodes_visited += 1;
         if self.tree.all_done(node.x0, node.y0, node.size) {
             self.n.culled_by_done += 1;
+            self.pool.give(node);
             return;
         }
         let crossing = match self.setup.test(&mut node, &mut self.reg, &mut self.n) {
             Tested::Empty
                 if self.setup.arch.cycle.skips.bound_test_culling || node.objs.is_empty() =>
             {
-                return
+                self.pool.give(node);
+                return;
             }
             Tested::Empty => false,
             Tested::Kept { crossing } => crossing,
         };
-        let mark = self.children.len();
-        let lmark = self.leaves.len();
-        self.setup.expand(
+        self.setup.expand_pooled(
             node,
             crossing,
             |_, _, _| true,
             &mut self.reg,
             &mut self.n,
+            &mut self.pool,
             &mut self.children,
             &mut self.leaves,
         );
-        let leaves: Vec<Leaf> = self.leaves.drain(lmark..).collect();
-        for leaf in &leaves {
-            self.deliver(leaf);
+        let mut leaves = std::mem::take(&mut self.leaves);
+        for leaf in leaves.drain(..) {
+            self.deliver(&leaf);
         }
-        let kids: Vec<Node> = self.children.drain(mark..).collect();
-        for child in kids {
-            self.visit(child);
-        }
+        self.leaves = leaves;
     }
 
     /// Texture unit, shader and accumulator for one leaf, with the done test first.

@@ -617,8 +617,12 @@ impl<M, U: Unit<M>> Engine<M, U> {
         }
         self.sched.scheduled = vec![0; n];
         self.sched.next = (0..n as u32).collect();
-        self.sched.next.reserve(n);
-        self.current = Vec::with_capacity(n);
+        // The lists of units to tick swap places every cycle and may list a unit more than
+        // once (stale entries are skipped); the heap keeps a unit's earlier wake-ups until
+        // their cycle passes. Reserved here so the run loop does not grow them.
+        self.sched.next.reserve(3 * n);
+        self.sched.heap.reserve(4 * n);
+        self.current = Vec::with_capacity(4 * n);
         self.started = true;
         Ok(())
     }

@@ -83,6 +83,9 @@ pub struct Accumulator<'s, 'a> {
     loading: u32,
     /// Frame end: the own tiles in resolve order, the next one, pixels of it done.
     resolve: Option<(Vec<u32>, usize, u64)>,
+    /// The resolve's tile order, allocated at setup (moved into `resolve` at the end of the
+    /// frame).
+    order: Vec<u32>,
     /// Resolve may start at this cycle (the pipeline has drained).
     resolve_from: u64,
     resolved: bool,
@@ -129,14 +132,17 @@ impl<'s, 'a> Accumulator<'s, 'a> {
             stamp: vec![0; tiles],
             on_chip: Vec::with_capacity(p.tile_buffer_tiles as usize),
             clock: 0,
-            to_mem: VecDeque::new(),
+            // Frame-buffer requests wait here for the memory link: at most a write-back
+            // and a load per on-chip tile, or one write per tile at the resolve.
+            to_mem: VecDeque::with_capacity(tiles + 2 * p.tile_buffer_tiles as usize),
             writes_pending: 0,
             loading: 0,
             resolve: None,
+            order: Vec::with_capacity(tiles),
             resolve_from: 0,
             resolved: false,
             own_pixels: 0,
-            assigned: Vec::new(),
+            assigned: Vec::with_capacity(tiles),
             counters: Counters::default(),
             reg,
             dropped_in_flight: 0,
@@ -355,10 +361,15 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     TileState::Untouched => 1,
                     _ => 2,
                 };
-                let mut order: Vec<u32> = (0..self.state.len() as u32)
-                    .filter(|&t| self.owns_tile(t))
-                    .collect();
-                order.sort_by_key(|&t| rank(self.state[t as usize]));
+                // In the buffer allocated at setup; by rank, tile order within a rank.
+                let mut order = std::mem::take(&mut self.order);
+                order.clear();
+                for r in 0..3 {
+                    order.extend(
+                        (0..self.state.len() as u32)
+                            .filter(|&t| rank(self.state[t as usize]) == r && self.owns_tile(t)),
+                    );
+                }
                 self.own_pixels = order.iter().map(|&t| self.tile_pixels(t)).sum();
                 self.resolve = Some((order, 0, 0));
                 self.resolve_from = now + lat;

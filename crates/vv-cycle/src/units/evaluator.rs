@@ -22,7 +22,7 @@ pub struct Evaluator<'s, 'a> {
     output: FifoId,
     p: EvaluatorParams,
     /// Results in flight or finished: (ready cycle, slot, node, result).
-    queue: VecDeque<(u64, u64, Box<Node>, Tested)>,
+    queue: VecDeque<(u64, u64, Node, Tested)>,
     /// First free lane slot.
     lane_free: u64,
     pub counters: Counters,

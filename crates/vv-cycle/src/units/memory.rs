@@ -43,7 +43,10 @@ impl Memory {
             responses,
             p,
             line_bytes: u64::from(line_bytes),
-            returning: (0..n).map(|_| VecDeque::new()).collect(),
+            // At most `max_in_flight` answers are in flight in all: no growth while running.
+            returning: (0..n)
+                .map(|_| VecDeque::with_capacity(p.max_in_flight as usize))
+                .collect(),
             in_flight: 0,
             bus_free: 0,
             next: 0,

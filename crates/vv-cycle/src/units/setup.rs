@@ -27,7 +27,7 @@ pub struct SetupUnit<'s, 'a> {
     /// Setup cycles still to spend, counted down as busy cycles.
     left: u64,
     cycles: u64,
-    root: Box<Node>,
+    root: std::sync::Arc<Node>,
     /// Per pipeline, the message still to send it.
     pending: Vec<Option<Msg>>,
     /// Dynamic mapping: the next tile, the tile count, the first cycle the queue can hand
@@ -64,7 +64,7 @@ impl<'s, 'a> SetupUnit<'s, 'a> {
         let cycles = (objects * per).max(1);
         let mut reg = setup.registry.clone();
         reg.reset();
-        let root = Box::new(setup.root(&mut reg));
+        let root = std::sync::Arc::new(setup.root(&mut reg));
         let dynamic = cfg.mapping == Mapping::Dynamic;
         let t = cfg.tile_size;
         SetupUnit {

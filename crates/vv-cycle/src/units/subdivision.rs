@@ -20,7 +20,7 @@ use crate::share::Mapping;
 pub use crate::share::{owns, Share};
 use std::collections::VecDeque;
 use vv_fixed::DatapathRegistry;
-use vv_pipeline::functional::{DoneTree, Leaf, Node, Setup, Tested};
+use vv_pipeline::functional::{DoneTree, Leaf, Node, NodePool, Setup, Tested};
 use vv_pipeline::timing::SubdivisionParams;
 use vv_ref::Counters;
 use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
@@ -35,7 +35,7 @@ enum State {
 
 struct Slot {
     /// The node (None while it is at the evaluator).
-    node: Option<Box<Node>>,
+    node: Option<Node>,
     /// Its square, for done tests while the node is away.
     x0: u32,
     y0: u32,
@@ -76,6 +76,9 @@ pub struct Subdivision<'s, 'a> {
     expanding: Option<u64>,
     scratch_children: Vec<Node>,
     scratch_leaves: Vec<Leaf>,
+    /// Spare nodes: children are made in them, expanded and discarded nodes go back (the
+    /// stack's memory, sized at setup: no node allocates while the frame runs).
+    pool: NodePool,
     got_root: bool,
     /// Dynamic mapping: a tile request is out / every tile has been handed out.
     requested: bool,
@@ -114,7 +117,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             share,
             p,
             bound_test_culling,
-            stack: Vec::new(),
+            stack: Vec::with_capacity(setup.max_pending_nodes()),
             stack_used: 0,
             next_slot: 0,
             outstanding: 0,
@@ -124,6 +127,8 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             expanding: None,
             scratch_children: Vec::with_capacity(8),
             scratch_leaves: Vec::with_capacity(2),
+            // Stack entries, nodes at the evaluator and on its links, the root's copy.
+            pool: setup.node_pool(setup.max_pending_nodes() + p.outstanding as usize + 1),
             got_root: false,
             requested: false,
             no_more_tiles: false,
@@ -176,7 +181,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             y0: node.y0,
             size: node.size,
             words,
-            node: Some(Box::new(node)),
+            node: Some(node),
             state,
         });
     }
@@ -213,7 +218,9 @@ impl<'s, 'a> Subdivision<'s, 'a> {
                     }
                     self.tiles += 1;
                     if self.owns(node.x0, node.y0, node.size) {
-                        self.push_slot(*node, State::Untested);
+                        let mut own = self.pool.take();
+                        own.copy_from(&node);
+                        self.push_slot(own, State::Untested);
                     }
                 }
                 Some(Msg::NoMoreTiles) => {
@@ -309,6 +316,9 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         };
         if culled {
             let s = self.pop_slot();
+            if let Some(n) = s.node {
+                self.pool.give(n);
+            }
             self.counters.nodes_visited += 1;
             self.counters.culled_by_done += 1;
             if matches!(s.state, State::Tested(_)) {
@@ -319,7 +329,9 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
         // An empty node is culled by its test (counted by whoever tested it).
         if result == Some(Tested::Empty) && self.bound_test_culling {
-            self.pop_slot();
+            if let Some(n) = self.pop_slot().node {
+                self.pool.give(n);
+            }
             self.counters.nodes_visited += 1;
             self.culled_empty += 1;
             self.discards += 1;
@@ -335,7 +347,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             return Top::Blocked;
         }
         let slot = self.pop_slot();
-        let mut node = *slot.node.expect("node present");
+        let mut node = slot.node.expect("node present");
         let before = (self.counters.coeff_updates, self.counters.centre_evals);
         // A node with nothing left to test needs no evaluator pass (as in the functional
         // model, where its test computes no bound).
@@ -348,6 +360,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         self.counters.nodes_visited += 1;
         let crossing = match tested {
             Tested::Empty if self.bound_test_culling || node.objs.is_empty() => {
+                self.pool.give(node);
                 self.culled_empty += 1;
                 self.discards += 1;
                 return Top::Done;
@@ -361,12 +374,13 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         }
         let share = self.share;
         let (w, h) = (self.setup.width, self.setup.height);
-        self.setup.expand(
+        self.setup.expand_pooled(
             node,
             crossing,
             |x, y, s| owns(share, x, y, s, w, h),
             &mut self.reg,
             &mut self.counters,
+            &mut self.pool,
             &mut self.scratch_children,
             &mut self.scratch_leaves,
         );

@@ -118,6 +118,25 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             .collect();
         let mut reg = setup.registry.clone();
         reg.reset();
+        // The most cache lines one item reads: 8 taps (trilinear) per textured medium it
+        // may cross. Every line list is allocated here, one per queue slot and one in
+        // flight, so none grows while the frame runs.
+        let textured = setup
+            .scene
+            .objects
+            .iter()
+            .filter(|o| {
+                matches!(
+                    o.material,
+                    vv_scene::Material::Translucent {
+                        texture: Some(_),
+                        ..
+                    }
+                )
+            })
+            .count();
+        let max_lines = 8 * textured.max(1);
+        let slots = p.queue as usize + 1;
         TextureUnit {
             setup,
             input,
@@ -129,11 +148,11 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             cache: TexelCache::new(&setup.arch.cycle.units.cache()),
             bases,
             queue: VecDeque::with_capacity(p.queue as usize),
-            backlog: VecDeque::new(),
-            filling: Vec::new(),
+            backlog: VecDeque::with_capacity(slots * max_lines),
+            filling: Vec::with_capacity(p.outstanding_misses as usize),
             stage_free: 0,
-            lines: Vec::new(),
-            spare: Vec::new(),
+            lines: Vec::with_capacity(max_lines),
+            spare: (0..slots).map(|_| Vec::with_capacity(max_lines)).collect(),
             reg,
             stats: TextureStats::default(),
             stage_cycles: 0,
@@ -307,7 +326,7 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
 /// Whether a leaf reads a texture (a segment with a textured medium).
 fn textured(setup: &Setup<'_>, leaf: &Leaf) -> bool {
     match leaf {
-        Leaf::Segment { media, .. } => setup.textures_of(media).next().is_some(),
+        Leaf::Segment { media, .. } => setup.textures_of(*media).next().is_some(),
         Leaf::Hit { .. } => false,
     }
 }
