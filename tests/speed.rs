@@ -119,6 +119,12 @@ fn bench_writes_json_and_flags_an_injected_regression() {
         assert!(fig(k) > 0.0, "{k}");
         assert!(s["figures"][k]["spread"].as_f64().unwrap() >= 0.0, "{k}");
     }
+    // Allocations are counted, setup included: some, but far below one per node or per
+    // cycle (the hot loops allocate nothing: tests/alloc.rs).
+    for k in ["fixed_allocs_per_node", "cycle_allocs_per_cycle"] {
+        assert!(fig(k) > 0.0 && fig(k) < 0.5, "{k}: {}", fig(k));
+        assert_eq!(s["figures"][k]["spread"], 0.0, "{k}");
+    }
     let rel = |a: f64, b: f64| (a / b - 1.0).abs();
     assert!(
         rel(

@@ -4,7 +4,10 @@
 //! spread of the repeats as the noise; then simulated cycles per second, engine unit ticks
 //! per second and the ratios bit-true ÷ golden and cycle ÷ bit-true. `--json FILE` writes the
 //! figures; `--compare OLD.json` prints the change of every figure against an earlier run and
-//! flags the regressions beyond noise (docs/PERFORMANCE.md, "Benchmark suite").
+//! flags the regressions beyond noise (docs/PERFORMANCE.md, "Benchmark suite"). It also
+//! counts heap allocations (the program's counting allocator, `alloc_count.rs`): per node
+//! visited of a bit-true render and per simulated cycle of a cycle-model run, setup
+//! included.
 
 use crate::io::write_atomic;
 use crate::load::load_arch;
@@ -70,7 +73,10 @@ pub(crate) struct SceneBench {
     pub(crate) bound_cycles: u64,
     pub(crate) bound_error: f64,
     /// `float_s`, `fixed_s`, `cycle_s` (CPU s per frame), `cycles_per_s`,
-    /// `unit_ticks_per_s`, `fixed_over_float`, `cycle_over_fixed`.
+    /// `unit_ticks_per_s`, `fixed_over_float`, `cycle_over_fixed`; `fixed_allocs_per_node`
+    /// (heap allocations of a bit-true render, its host setup included, per node visited)
+    /// and `cycle_allocs_per_cycle` (of a cycle-model run, host setup, wiring and results
+    /// included, per simulated cycle): deterministic, spread 0.
     pub(crate) figures: BTreeMap<String, Figure>,
 }
 
@@ -163,11 +169,18 @@ fn bench_scene(
     let scene = Scene::parse(&src, &name, &base, Some((size, size)))?;
     let cfg = arch.algorithm;
     let (float, _) = repeat(repeats, || Ok(vv_ref::render(&scene, &cfg)))?;
-    let (fixed, fx) = repeat(repeats, || Ok(vv_pipeline::render(&scene, arch)?))?;
-    let (cycle, run) = repeat(repeats, || {
+    let allocs = crate::alloc_count::thread_allocations;
+    let (fixed, (fx, fixed_allocs)) = repeat(repeats, || {
+        let a0 = allocs();
+        let r = vv_pipeline::render(&scene, arch)?;
+        Ok((r, allocs() - a0))
+    })?;
+    let (cycle, (run, cycle_allocs)) = repeat(repeats, || {
+        let a0 = allocs();
         let mut reg = vv_fixed::DatapathRegistry::new();
         let setup = vv_pipeline::functional::Setup::new(&scene, arch, &mut reg)?;
-        vv_cycle::run(&setup).map_err(crate::failure::sim_failure)
+        let r = vv_cycle::run(&setup).map_err(crate::failure::sim_failure)?;
+        Ok((r, allocs() - a0))
     })?;
     let per = |t: &[f64], x: f64| t.iter().map(|s| x / s.max(1e-9)).collect::<Vec<_>>();
     let ratio = |a: &[f64], b: &[f64]| {
@@ -190,6 +203,18 @@ fn bench_scene(
     );
     figures.insert("fixed_over_float".into(), figure(ratio(&fixed, &float)));
     figures.insert("cycle_over_fixed".into(), figure(ratio(&cycle, &fixed)));
+    let exact = |v: f64| Figure {
+        median: v,
+        spread: 0.0,
+    };
+    figures.insert(
+        "fixed_allocs_per_node".into(),
+        exact(fixed_allocs as f64 / fx.counters.nodes_visited.max(1) as f64),
+    );
+    figures.insert(
+        "cycle_allocs_per_cycle".into(),
+        exact(cycle_allocs as f64 / run.cycles.max(1) as f64),
+    );
     let est = crate::estimate::bound(
         &fx.counters,
         arch,
@@ -312,7 +337,7 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<(), Fail> {
     let mut out = Vec::new();
     // The last column: the bound-only estimate's error against the cycle model.
     println!(
-        "{:<40} {:>9} {:>9} {:>9} {:>10} {:>10} {:>7} {:>7} {:>9}",
+        "{:<40} {:>9} {:>9} {:>9} {:>10} {:>10} {:>7} {:>7} {:>9} {:>10}",
         "scene",
         "float s",
         "fixed s",
@@ -321,13 +346,14 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<(), Fail> {
         "Mticks/s",
         "fx/fl",
         "cy/fx",
-        "bound err"
+        "bound err",
+        "allocs/cyc"
     );
     for p in &scenes {
         let s = bench_scene(p, a.size, a.repeats, &arch)?;
         let g = |k: &str| s.figures[k].median;
         println!(
-            "{:<40} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>10.2} {:>7.2} {:>7.2} {:>+8.1}%",
+            "{:<40} {:>9.4} {:>9.4} {:>9.4} {:>10.2} {:>10.2} {:>7.2} {:>7.2} {:>+8.1}% {:>10.2e}",
             s.scene,
             g("float_s"),
             g("fixed_s"),
@@ -336,7 +362,8 @@ pub(crate) fn bench(a: &BenchArgs) -> Result<(), Fail> {
             g("unit_ticks_per_s") / 1e6,
             g("fixed_over_float"),
             g("cycle_over_fixed"),
-            s.bound_error * 100.0
+            s.bound_error * 100.0,
+            g("cycle_allocs_per_cycle")
         );
         out.push(s);
     }

@@ -3,6 +3,7 @@
 //! is the run report. Every failure ends the process with one line on stderr and an exit code
 //! (`failure.rs`): 2 bad input, 3 the simulated hardware deadlocked, 4 a model bug.
 
+mod alloc_count;
 mod cmd_bench;
 mod cmd_check;
 mod cmd_compare;
@@ -22,6 +23,10 @@ mod simulate;
 mod trace_args;
 
 use clap::{Parser, Subcommand, ValueEnum};
+
+/// The system allocator, counting each thread's allocations for `vvsim bench`.
+#[global_allocator]
+static ALLOCATOR: alloc_count::Counting = alloc_count::Counting;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
