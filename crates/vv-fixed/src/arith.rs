@@ -47,7 +47,7 @@ impl Status {
 
 /// Shift amounts beyond this behave identically (all bits in or out), so
 /// clamping keeps frac arithmetic in i32 without changing any result.
-const SHIFT_CLAMP: u32 = 1024;
+pub(crate) const SHIFT_CLAMP: u32 = 1024;
 
 #[inline]
 fn wrap_bits(low: u128, out: &QFormat) -> i128 {

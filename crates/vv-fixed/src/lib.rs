@@ -10,6 +10,8 @@
 //!   formats whose overflow / saturation / wrap / rounding events are counted
 //!   cheaply, and whose result ranges are recorded ([`DpRange`]), so a report
 //!   can say where precision ran out and how many bits each word needs.
+//! * [`prep`] — the same operations prepared once per operation site at setup
+//!   (formats fixed, the 64-bit path chosen then), for the datapaths' hot loops.
 //! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -46,6 +48,7 @@ mod counters;
 mod format;
 mod fx;
 pub mod lut;
+pub mod prep;
 mod wide;
 
 pub use arith::Status;

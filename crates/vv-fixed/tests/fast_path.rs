@@ -6,7 +6,7 @@
 //! exact intermediate values of more bits than their nominal format to `requantise`).
 
 use proptest::prelude::*;
-use vv_fixed::{arith, Overflow, QFormat, Rounding};
+use vv_fixed::{arith, prep, Overflow, QFormat, Rounding};
 
 fn rounding() -> impl Strategy<Value = Rounding> {
     prop_oneof![
@@ -193,4 +193,110 @@ fn extreme_words_agree() {
             }
         }
     }
+}
+
+proptest! {
+    #![proptest_config(cfg())]
+
+    /// The operations prepared at setup (`vv_fixed::prep`) return what the exact path
+    /// returns, on the same random formats and edge operands as above, every mode.
+    #[test]
+    fn prepared_ops_equal_exact_path(
+        (fa, ra, sa) in operand(),
+        (fb, rb, sb) in operand(),
+        out in fmt(),
+        n in prop_oneof![0u32..70, any::<u32>()],
+    ) {
+        let sh_a = (fa.frac_bits as i32 - out.frac_bits as i32).unsigned_abs();
+        let sh_ab = (fa.frac_bits as i32 + fb.frac_bits as i32 - out.frac_bits as i32)
+            .unsigned_abs();
+        let a = pick(&fa, ra, sa, sh_a);
+        let b = pick(&fb, rb, sb, if sb % 2 == 0 { sh_ab } else { sh_a });
+        prop_assert_eq!(prep::Requant::requantise(&fa, &out).apply(a), arith::exact::requantise(a, &fa, &out));
+        prop_assert_eq!(prep::Requant::shr(&fa, n, &out).apply(a), arith::exact::shr(a, &fa, n, &out));
+        prop_assert_eq!(prep::Requant::shl(&fa, n, &out).apply(a), arith::exact::shl(a, &fa, n, &out));
+        prop_assert_eq!(prep::Mul::new(&fa, &fb, &out).apply(a, b), arith::exact::mul(a, &fa, b, &fb, &out));
+        let add = prep::Add::new(&fa, &fb, &out);
+        prop_assert_eq!(add.apply(a, b), arith::exact::add(a, &fa, b, &fb, &out));
+        prop_assert_eq!(add.sub(a, b), arith::exact::sub(a, &fa, b, &fb, &out));
+        let same = prep::Add::new(&out, &out, &out);
+        prop_assert_eq!(same.apply(a, b), arith::exact::add(a, &out, b, &out, &out));
+        prop_assert_eq!(same.sub(a, b), arith::exact::sub(a, &out, b, &out, &out));
+    }
+
+    /// A prepared right shift at every short shift, every mode, on values exactly half-way,
+    /// just below and just above, of both signs (the rounding step of every prepared op).
+    #[test]
+    fn prepared_rounding_edges_agree(k in any::<i64>(), n in 1u32..=62, t in 1u8..=64, signed in any::<bool>(),
+                                     r in rounding(), o in overflow(), frac in -20i8..=40) {
+        let out = QFormat::new(t, frac, signed, r, o).unwrap();
+        let fine = QFormat::signed(64, (frac as i32 + n as i32).min(120) as i8);
+        let n = (fine.frac_bits as i32 - frac as i32) as u32;
+        if n == 0 { return Ok(()); }
+        let op = prep::Requant::requantise(&fine, &out);
+        prop_assert_eq!(op.is_fast(), out.signed || t < 64);
+        let base = ((k >> n.min(63)) as i128) << n;
+        for d in [-1i128, 0, 1] {
+            for v in [base + (1i128 << (n - 1)) + d, -(base + (1i128 << (n - 1)) + d)] {
+                prop_assert_eq!(op.apply(v), arith::exact::requantise(v, &fine, &out));
+            }
+        }
+    }
+}
+
+/// The prepared ops at the extreme words of 1- to 64-bit formats, every mode, and the
+/// choice of path made at setup: 64-bit unsigned results and shifts of 63 bits or more
+/// are prepared as exact.
+#[test]
+fn prepared_extreme_words_agree() {
+    let modes = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven];
+    for t in [1u8, 2, 31, 32, 62, 63, 64] {
+        for signed in [true, false] {
+            for r in modes {
+                for o in [Overflow::Saturate, Overflow::Wrap] {
+                    for frac in [-3i8, 0, 1, 7, 62, 63, 64] {
+                        let f = QFormat::new(t, frac, signed, r, o).unwrap();
+                        let vals = [
+                            f.min_raw(),
+                            f.max_raw(),
+                            f.max_raw() + 1,
+                            f.min_raw() - 1,
+                            i64::MAX as i128,
+                            i64::MIN as i128,
+                            i64::MIN as i128 + 1,
+                            -(1i128 << 62),
+                            1 << 62,
+                            (1 << 62) + (1 << 61),
+                            -3,
+                            3,
+                        ];
+                        for g in [f, QFormat::signed(64, frac), QFormat::signed(16, 3)] {
+                            let rq = prep::Requant::requantise(&g, &f);
+                            let m = prep::Mul::new(&g, &f, &f);
+                            let ad = prep::Add::new(&g, &f, &f);
+                            let sb = prep::Add::new(&f, &g, &f);
+                            assert_eq!(rq.is_fast(), f.fits_i64() && (g.frac_bits - f.frac_bits).abs() < 63);
+                            for &a in &vals {
+                                assert_eq!(rq.apply(a), arith::exact::requantise(a, &g, &f), "{a} {g:?} {f:?}");
+                                for &b in &vals {
+                                    assert_eq!(m.apply(a, b), arith::exact::mul(a, &g, b, &f, &f));
+                                    assert_eq!(ad.apply(a, b), arith::exact::add(a, &g, b, &f, &f));
+                                    assert_eq!(sb.sub(a, b), arith::exact::sub(a, &f, b, &g, &f));
+                                }
+                                for n in [0u32, 1, 2, 62, 63, 64, 200] {
+                                    assert_eq!(prep::Requant::shr(&g, n, &f).apply(a), arith::exact::shr(a, &g, n, &f));
+                                    assert_eq!(prep::Requant::shl(&g, n, &f).apply(a), arith::exact::shl(a, &g, n, &f));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let u64f = QFormat::unsigned(64, 0);
+    assert!(!prep::Requant::requantise(&u64f, &u64f).is_fast());
+    assert!(!prep::Requant::shr(&QFormat::signed(32, 0), 63, &QFormat::signed(32, 0)).is_fast());
+    assert!(prep::Mul::new(&QFormat::signed(32, 16), &QFormat::signed(32, 16), &QFormat::signed(32, 16)).is_fast());
+    assert!(!prep::Add::new(&QFormat::signed(32, -64), &QFormat::signed(32, 60), &QFormat::signed(32, 0)).is_fast());
 }
