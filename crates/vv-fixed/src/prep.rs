@@ -177,6 +177,15 @@ impl Requant {
         arith::requant_i128(v, self.frac, &self.out)
     }
 
+    /// [`Requant::apply`] on a value already held as an `i64`.
+    #[inline(always)]
+    pub fn apply_i64(&self, v: i64) -> (i128, Status) {
+        match self.apply64(v) {
+            Some(r) => r,
+            None => self.slow(v as i128),
+        }
+    }
+
     /// Requantises `v · 2^(−frac)` into the result format.
     #[inline(always)]
     pub fn apply(&self, v: i128) -> (i128, Status) {

@@ -208,6 +208,8 @@ pub struct Setup<'a> {
     bg: [i128; 3],
     /// Per texture: its address constants.
     tex: Vec<texture::TexSetup>,
+    /// Per texture: its texel words (the texture memory, quantised once).
+    texels: Vec<texture::TexelWords>,
     /// Per object: its medium's constants (None for opaque objects).
     media: Vec<Option<texture::MediumConst>>,
     /// The shader's frame constants and per-object constants.
@@ -248,6 +250,11 @@ impl<'a> Setup<'a> {
             .iter()
             .map(|t| texture::setup(t, cam, cfg.lod_bias, &u, reg))
             .collect();
+        let texels = scene
+            .textures
+            .iter()
+            .map(|t| texture::texel_words(t, &u))
+            .collect();
         let media = scene
             .objects
             .iter()
@@ -279,6 +286,7 @@ impl<'a> Setup<'a> {
             inv_cos,
             bg,
             tex,
+            texels,
             media,
             shade,
             shade_obj,
@@ -667,6 +675,19 @@ impl<'a> Setup<'a> {
     /// texture read once at the LOD of that length, and their density-weighted mix. None
     /// when the media have no density there.
     pub fn sample_media<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> Option<Medium> {
+        self.sample_media_reads(leaf, sink, |_, _, _| {})
+    }
+
+    /// [`Setup::sample_media`], also handing each texture read's texture and address words
+    /// (coordinates, LOD) to `f`, in the order of [`Setup::texture_reads`] and equal to
+    /// them: the texture unit takes its texel cache's addresses from here instead of
+    /// computing them a second time.
+    pub fn sample_media_reads<S: EventSink>(
+        &self,
+        leaf: &Leaf,
+        sink: &mut S,
+        mut f: impl FnMut(usize, [i128; 3], i128),
+    ) -> Option<Medium> {
         let Leaf::Segment {
             pixel,
             x,
@@ -687,7 +708,8 @@ impl<'a> Setup<'a> {
             let texel = mc.texture.map(|t| {
                 let tex = &self.scene.textures[t];
                 let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
-                texture::sample(tex, uvw, lod, &self.u, sink)
+                f(t, uvw, lod);
+                texture::sample(tex, &self.texels[t], uvw, lod, &self.u, sink)
             });
             let (s, c) = texture::medium(mc, texel, &self.u, sink);
             texture::mix_add(&mut mix, s, c, &self.u, sink);

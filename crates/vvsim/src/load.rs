@@ -228,8 +228,9 @@ const FIXED_OVERHEAD: u64 = 32 << 20;
 /// An estimate, in bytes, of the peak memory of running `models` on this scene and
 /// architecture: each model's per-pixel working memory (the cycle model's grows with the
 /// pipelines: each has its accumulator state, done flags and frame-buffer tiles of the whole
-/// frame), the images kept between models, the MIP pyramids of the used textures (twice:
-/// the scene's and the fixed-point copy) and the program.
+/// frame), the images kept between models, the MIP pyramids of the used textures (the
+/// scene's, 12 bytes a texel, and the texel words of the bit-true and the cycle model's
+/// setups, `TEXEL_WORD_BYTES` a texel each) and the program.
 pub(crate) fn memory_estimate(
     def: &vv_scene::SceneDef,
     base: &Path,
@@ -254,7 +255,12 @@ pub(crate) fn memory_estimate(
     let textures: u64 = def
         .used_texture_dims(base)
         .into_iter()
-        .map(|d| 2 * vv_scene::Texture::pyramid_bytes(d))
+        .map(|d| {
+            let bytes = vv_scene::Texture::pyramid_bytes(d);
+            let texels = bytes / std::mem::size_of::<[f32; 3]>() as u64;
+            let words = vv_pipeline::datapath::texture::TEXEL_WORD_BYTES as u64;
+            bytes.saturating_add(texels.saturating_mul(2 * words))
+        })
         .sum();
     px.saturating_mul(peak + kept)
         .saturating_add(textures)

@@ -4,7 +4,8 @@
 //! The values come from the texture datapath (`Setup::sample_media`, the same step the
 //! functional model runs); the cache and memory only decide *when* an item may leave. Which
 //! texels a read touches comes from the same coordinate and LOD words the filter uses
-//! (`Setup::texture_reads`, `datapath::texture::for_each_tap`), so the lines fetched are the
+//! (`Setup::sample_media_reads` hands them over as it computes them, `Setup::texture_reads`
+//! gives the same words, `datapath::texture::for_each_tap`), so the lines fetched are the
 //! lines the filter reads.
 //!
 //! Cost model: a textured item occupies the address/filter stage for max(⌈taps /
@@ -20,7 +21,7 @@ use super::{outcome, stat, Bound, HwUnit, Ports};
 use crate::cache::TexelCache;
 use crate::msg::Msg;
 use std::collections::VecDeque;
-use vv_fixed::{DatapathRegistry, NoCount};
+use vv_fixed::DatapathRegistry;
 use vv_pipeline::datapath::texture;
 use vv_pipeline::functional::{Leaf, Setup};
 use vv_pipeline::timing::TextureParams;
@@ -84,6 +85,9 @@ pub struct TextureUnit<'s, 'a> {
     stage_free: u64,
     lines: Vec<u64>,
     spare: Vec<Vec<u64>>,
+    /// The current item's texture reads (texture, coordinate words, LOD word), as the
+    /// datapath step computed them.
+    reads: Vec<(usize, [i128; 3], i128)>,
     reg: DatapathRegistry,
     pub stats: TextureStats,
     stage_cycles: u64,
@@ -134,6 +138,7 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             stage_free: 0,
             lines: Vec::new(),
             spare: Vec::new(),
+            reads: Vec::with_capacity(setup.scene.objects.len()),
             reg,
             stats: TextureStats::default(),
             stage_cycles: 0,
@@ -142,14 +147,14 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
         }
     }
 
-    /// The cache lines (deduplicated, in `self.lines`) and texel count of a segment's reads:
-    /// the texels the filter reads, from the same address words (`Setup::texture_reads`,
-    /// `texture::for_each_tap`); counted nowhere, the datapath step counts them once.
-    fn footprint(&mut self, leaf: &Leaf) -> u64 {
+    /// The cache lines (deduplicated, in `self.lines`) and texel count of the current
+    /// item's reads (`self.reads`): the texels the filter reads, from the address words the
+    /// datapath step used (`Setup::sample_media_reads`, `texture::for_each_tap`).
+    fn footprint(&mut self) -> u64 {
         self.lines.clear();
         let mut texels = 0;
         let (setup, bases, cache, lines) = (self.setup, &self.bases, &self.cache, &mut self.lines);
-        setup.texture_reads(leaf, &mut NoCount, |t, uvw, lod| {
+        for &(t, uvw, lod) in &self.reads {
             let tex = &setup.scene.textures[t];
             texture::for_each_tap(tex, uvw, lod, &setup.u, |lv, x, y, z| {
                 let [nx, ny, _] = tex.levels[lv].dims;
@@ -160,7 +165,7 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
                 }
                 texels += 1;
             });
-        });
+        }
         texels
     }
 
@@ -248,11 +253,17 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             let mut slot_ready = now + 1;
             let mut staged = false;
             if let Msg::Work(w) = &mut m {
+                self.reads.clear();
                 if matches!(w.leaf, Leaf::Segment { .. }) {
-                    w.medium = self.setup.sample_media(&w.leaf, &mut self.reg);
+                    let reads = &mut self.reads;
+                    w.medium = self
+                        .setup
+                        .sample_media_reads(&w.leaf, &mut self.reg, |t, uvw, lod| {
+                            reads.push((t, uvw, lod))
+                        });
                 }
                 if !around {
-                    let taps = self.footprint(&w.leaf);
+                    let taps = self.footprint();
                     let banks = self.bank_cycles();
                     if taps > 0 {
                         self.stats.textured += 1;

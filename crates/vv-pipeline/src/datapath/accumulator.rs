@@ -61,33 +61,28 @@ pub fn eye_depth<S: EventSink>(
     let f = d.fmt;
     let szf = QFormat::signed(64, (depth_bits + 1) as i8);
     let sz = z2 as i128;
+    let o = &u.ops;
     let a = counted(d, arith::mul(map.tt, &f, sz, &szf, &f), sink);
-    let num = counted(d, arith::sub(a, &f, map.zt, &f, &f), sink);
+    let num = counted(d, o.depth_sub.sub(a, map.zt), sink);
     let b = counted(d, arith::mul(map.tz, &f, sz, &szf, &f), sink);
-    let den = counted(d, arith::sub(map.zz, &f, b, &f, &f), sink);
+    let den = counted(d, o.depth_sub.sub(map.zz, b), sink);
     let (r, st) = u.recip_unit.eval_raw(den);
     u.recip.count(r, st, sink);
     sink.lut(u.recip.id, den, r);
-    counted(d, arith::mul(num, &f, r, &u.recip.fmt, &f), sink)
+    counted(d, o.depth_recip.apply(num, r), sink)
 }
 
 /// World length of a segment between eye depths `d0` and `d1` along a ray with 1/cos `ic`.
 pub fn segment_length<S: EventSink>(d0: i128, d1: i128, ic: i128, u: &Units, sink: &mut S) -> i128 {
-    let f = u.depth.fmt;
-    let dd = counted(&u.depth, arith::sub(d1, &f, d0, &f, &f), sink);
+    let dd = counted(&u.depth, u.ops.depth_sub.sub(d1, d0), sink);
     let dd = dd.max(0);
-    counted(&u.depth, arith::mul(dd, &f, ic, &f, &f), sink)
+    counted(&u.depth, u.ops.depth_mul.apply(dd, ic), sink)
 }
 
 /// σ₂ = σ / ln 2 (sigma word) of an extinction σ per world unit (extinction word): a
 /// multiply by the constant 1/ln 2 (a sigma word), no divider.
 pub fn sigma2<S: EventSink>(sigma: i128, u: &Units, sink: &mut S) -> i128 {
-    let sf = u.sigma.fmt;
-    counted(
-        &u.sigma,
-        arith::mul(sigma, &u.extinction.fmt, u.inv_ln2, &sf, &sf),
-        sink,
-    )
+    counted(&u.sigma, u.ops.sigma2.apply(sigma, u.inv_ln2), sink)
 }
 
 /// A segment's transparency 2^(−ΔZ·σ₂) in the transparency format, clamped to ≤ 1.
@@ -97,13 +92,8 @@ pub fn segment_transparency<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> i128 {
-    let e = u.exp_arg.fmt;
-    let x = counted(
-        &u.exp_arg,
-        arith::mul(len, &u.depth.fmt, sigma2, &u.sigma.fmt, &e),
-        sink,
-    );
-    let nx = counted(&u.exp_arg, arith::neg(x.max(0), &e, &e), sink);
+    let x = counted(&u.exp_arg, u.ops.exp_x.apply(len, sigma2), sink);
+    let nx = counted(&u.exp_arg, u.ops.exp_neg.apply(-x.max(0)), sink);
     let (t, st) = u.exp2_unit.eval_raw(nx);
     u.transparency.count(t, st, sink);
     sink.lut(u.transparency.id, nx, t);
@@ -140,26 +130,27 @@ pub fn accumulate<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) {
-    let tf = u.transparency.fmt;
-    let of = u.opacity.fmt;
-    let cf = u.colour.fmt;
-    let p = counted(&u.opacity, arith::sub(one(&tf), &tf, tseg, &tf, &of), sink);
-    let w = counted(&u.opacity, arith::mul(p, &of, px.t, &tf, &of), sink);
+    let o = &u.ops;
+    let p = counted(
+        &u.opacity,
+        o.opacity_p.sub(one(&u.transparency.fmt), tseg),
+        sink,
+    );
+    let w = counted(&u.opacity, o.opacity_w.apply(p, px.t), sink);
     for k in 0..3 {
-        let add = counted(&u.colour, arith::mul(colour[k], &cf, w, &of, &cf), sink);
-        px.c[k] = counted(&u.colour, arith::add(px.c[k], &cf, add, &cf, &cf), sink);
+        let add = counted(&u.colour, o.colour_w.apply(colour[k], w), sink);
+        px.c[k] = counted(&u.colour, o.colour_add.apply(px.c[k], add), sink);
     }
-    let t = counted(&u.transparency, arith::mul(px.t, &tf, tseg, &tf, &tf), sink);
+    let t = counted(&u.transparency, o.t_mul.apply(px.t, tseg), sink);
     px.t = t.min(px.t);
 }
 
 /// An opaque hit: C += colour·T, T = 0.
 pub fn hit<S: EventSink>(px: &mut Pixel, colour: [i128; 3], u: &Units, sink: &mut S) {
-    let cf = u.colour.fmt;
-    let tf = u.transparency.fmt;
+    let o = &u.ops;
     for k in 0..3 {
-        let add = counted(&u.colour, arith::mul(colour[k], &cf, px.t, &tf, &cf), sink);
-        px.c[k] = counted(&u.colour, arith::add(px.c[k], &cf, add, &cf, &cf), sink);
+        let add = counted(&u.colour, o.colour_t.apply(colour[k], px.t), sink);
+        px.c[k] = counted(&u.colour, o.colour_add.apply(px.c[k], add), sink);
     }
     px.t = 0;
 }

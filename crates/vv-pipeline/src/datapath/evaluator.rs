@@ -132,6 +132,9 @@ fn top_bit(u: &Units) -> u32 {
 /// three extra fraction bits and rounded once per coefficient into the coefficient format
 /// (the model of a wide-enough adder tree), then renormalised if configured.
 pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &mut S) -> FxQuadric {
+    if u.ops.child64 {
+        return child_i64(q, halves, u, sink);
+    }
     let a = &q.a;
     let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
     // 2σ ∈ {0, ±1}; halved axes have s = ½.
@@ -164,15 +167,69 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
         c8 += two_sigma[j] * 2 * (t[j] + 2 * q.b[j]);
     }
     exact[9] = c8;
-    let fine = QFormat::signed(64, u.coeff.fmt.frac_bits + 3);
     let mut out = [0i128; 10];
     let mut err = q.err;
     for k in 0..10 {
-        let (r, st) = arith::requantise(exact[k], &fine, &u.coeff.fmt);
+        let (r, st) = u.ops.child_round.apply(exact[k]);
         u.coeff.count(r, st, sink);
         if st.inexact {
             err += WEIGHT[k];
         }
+        out[k] = r;
+    }
+    let c = FxQuadric::from_coefs(out, q.exp, err.min(ERR_MAX));
+    if u.cfg.renormalise {
+        renormalise(&c, u, sink)
+    } else {
+        c
+    }
+}
+
+/// [`child`] on `i64` words, the path chosen at setup when the coefficient words have at
+/// most 57 bits beside the sign (`Ops::child64`): coefficients are then at most 2^57 in
+/// magnitude, so
+/// t = 2Aσ < 3·2^57, (t + b)·8 ≤ 2^62 and c·8 + Σ 2·2σ(t + 2b) < 2^60 + 30·2^57 < 2^63 —
+/// every exact value the i128 code forms, formed without overflow, hence the same words.
+#[inline]
+fn child_i64<S: EventSink>(
+    q: &FxQuadric,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
+    debug_assert!(q.coefs().iter().all(|&v| u.coeff.fmt.contains_raw(v)));
+    let a = q.a.map(|v| v as i64);
+    let qb = q.b.map(|v| v as i64);
+    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+    let two_sigma = halves.map(|h| match h {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    });
+    let sh = halves.map(|h| (h != Half::Keep) as u32);
+    let mut t = [0i64; 3];
+    for j in 0..3 {
+        for k in 0..3 {
+            t[j] += full[j][k] * two_sigma[k];
+        }
+    }
+    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    let mut exact = [0i64; 10];
+    for (i, &(j, k)) in pairs.iter().enumerate() {
+        exact[i] = (a[i] * 8) >> (sh[j] + sh[k]);
+    }
+    let mut c8 = q.c as i64 * 8;
+    for j in 0..3 {
+        exact[6 + j] = ((t[j] + qb[j]) * 8) >> sh[j];
+        c8 += two_sigma[j] * 2 * (t[j] + 2 * qb[j]);
+    }
+    exact[9] = c8;
+    let mut out = [0i128; 10];
+    let mut err = q.err;
+    for k in 0..10 {
+        let (r, st) = u.ops.child_round.apply_i64(exact[k]);
+        u.coeff.count(r, st, sink);
+        err += WEIGHT[k] * st.inexact as u64;
         out[k] = r;
     }
     let c = FxQuadric::from_coefs(out, q.exp, err.min(ERR_MAX));
@@ -188,7 +245,8 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
 /// (after growth) rounds and is counted.
 pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQuadric {
     let v = q.coefs();
-    let len = v.iter().map(|&x| bitlen(x)).max().unwrap_or(0);
+    // The largest length is the length of the OR of the magnitudes.
+    let len = 128 - v.iter().fold(0u128, |m, &x| m | x.unsigned_abs()).leading_zeros();
     if len == 0 {
         return *q;
     }
@@ -255,8 +313,6 @@ pub fn bounds_widened<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
-    let f = u.bounds.fmt;
-    let cf = u.coeff.fmt;
     let a = &q.a;
     let mut spread = 0i128;
     for v in [q.b[0], q.b[1], q.b[2]] {
@@ -274,8 +330,8 @@ pub fn bounds_widened<S: EventSink>(
     let hi = q.c + pos + spread;
     // The adder tree is exact (docs/FIXED_POINT.md, "Widths that are exact"); the result is
     // rounded outward into the bounds word (lo down, hi up), with its overflow mode.
-    let lo = counted(&u.bounds, directed(lo, &cf, &f, false), sink);
-    let hi = counted(&u.bounds, directed(hi, &cf, &f, true), sink);
+    let lo = counted(&u.bounds, u.ops.bounds_dir.apply(lo, false), sink);
+    let hi = counted(&u.bounds, u.ops.bounds_dir.apply(hi, true), sink);
     (lo, hi)
 }
 
@@ -309,6 +365,64 @@ pub fn directed(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status
             inexact: st.inexact || inexact,
         },
     )
+}
+
+/// [`directed`] from format `vf` into `out`, prepared once (the shift and the range of `out`
+/// fixed at setup): the interval adders' rounding into the bounds word.
+#[derive(Debug, Clone, Copy)]
+pub struct Directed {
+    d: i32,
+    min: i128,
+    max: i128,
+    out: QFormat,
+}
+
+impl Directed {
+    pub fn new(vf: &QFormat, out: &QFormat) -> Directed {
+        Directed {
+            d: vf.frac_bits as i32 - out.frac_bits as i32,
+            min: out.min_raw(),
+            max: out.max_raw(),
+            out: *out,
+        }
+    }
+
+    /// `directed(v, vf, out, up)`.
+    #[inline]
+    pub fn apply(&self, v: i128, up: bool) -> (i128, Status) {
+        let (w, inexact) = if self.d <= 0 {
+            let n = (-self.d) as u32;
+            let w = if v == 0 {
+                0
+            } else if bitlen(v) + n >= 126 {
+                v.signum() << 125
+            } else {
+                v << n
+            };
+            (w, false)
+        } else {
+            let d = self.d.min(120) as u32;
+            let m = (1i128 << d) - 1;
+            (if up { v + m } else { v } >> d, v & m != 0)
+        };
+        if w >= self.min && w <= self.max {
+            return (
+                w,
+                Status {
+                    overflow: false,
+                    inexact,
+                },
+            );
+        }
+        let (r, st) = fit(w, &self.out);
+        (
+            r,
+            Status {
+                overflow: st.overflow,
+                inexact,
+            },
+        )
+    }
 }
 
 /// A raw value at `out`'s binary point, put into `out`'s range by its overflow mode.
@@ -674,6 +788,48 @@ mod tests {
                 prop_assert!(!clean || (flo as f64 * scale <= fv + ftol && fv - ftol <= fhi as f64 * scale),
                     "depth {d}: F {} <= {fv} <= {}", flo as f64 * scale, fhi as f64 * scale);
             }
+        }
+    }
+
+    proptest! {
+        /// The prepared rounding of the interval adders is `directed`, both directions, any
+        /// formats of the arch range, values at and beyond the formats' edges.
+        #[test]
+        fn prepared_directed_is_directed(t in 1u8..=64, signed in any::<bool>(), wrap in any::<bool>(),
+                                         vfrac in -20i8..=60, ofrac in -20i8..=60, v in any::<i64>(),
+                                         k in 0u32..70, up in any::<bool>()) {
+            let o = if wrap { vv_fixed::Overflow::Wrap } else { vv_fixed::Overflow::Saturate };
+            let out = QFormat::new(t, ofrac, signed, vv_fixed::Rounding::Truncate, o).unwrap();
+            let vf = QFormat::signed(64, vfrac);
+            let op = Directed::new(&vf, &out);
+            for x in [v as i128, (v as i128) >> k.min(63), (v as i128) << k.min(60), out.min_raw(), out.max_raw(), 0] {
+                prop_assert_eq!(op.apply(x, up), directed(x, &vf, &out, up));
+            }
+        }
+
+        /// The child update on i64 words (chosen at setup for coefficient words of at most
+        /// 57 bits beside the sign) gives the i128 update's words, status counts and error.
+        #[test]
+        fn child_i64_equals_child_i128(l in arb_local(), path in prop::collection::vec(arb_half(), 1..24),
+                                       narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58) {
+            let mut arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            arch.datapath.renormalise = renorm;
+            arch.datapath.coeff.total_bits = bits;
+            let (u, mut reg) = units(&arch);
+            prop_assert!(u.ops.child64);
+            let mut wide = u.clone();
+            wide.ops.child64 = false;
+            let (mut r64, mut r128) = (reg.clone(), reg.clone());
+            let mut q = quantise(&l, &u, &mut reg);
+            let mut p = q;
+            for h in &path {
+                q = child(&q, *h, &u, &mut r64);
+                p = child(&p, *h, &wide, &mut r128);
+                prop_assert_eq!(q, p);
+            }
+            let c64 = r64.counters(u.coeff.id).unwrap();
+            let c128 = r128.counters(u.coeff.id).unwrap();
+            prop_assert_eq!(c64, c128);
         }
     }
 

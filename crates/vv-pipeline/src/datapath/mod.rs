@@ -13,6 +13,7 @@ pub mod texture;
 
 use crate::arch::DatapathConfig;
 use vv_fixed::lut::{Exp2, Log2, Reciprocal, Rsqrt};
+use vv_fixed::prep::{Add, Mul, Requant};
 use vv_fixed::{arith, Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
 
 /// The registered datapaths and function units of one pipeline, built from its config.
@@ -71,6 +72,123 @@ pub struct Units {
     /// The constants ⅓ (opac word) and 1/ln 2 (sigma word), quantised once.
     pub third: i128,
     pub inv_ln2: i128,
+    /// The per-node and per-item operations, prepared once from these formats.
+    pub ops: Ops,
+}
+
+/// The operations of the per-node and per-item datapath code, each prepared once from its
+/// operand and result formats when the datapaths are built (`vv_fixed::prep`: whether the
+/// 64-bit path applies, the shifts, the result range), named by the site that uses them.
+/// Each returns what the `vv_fixed::arith` function with the same formats returns.
+#[derive(Debug, Clone, Copy)]
+pub struct Ops {
+    /// Child update: the exact coefficient at three extra fraction bits into `coeff`.
+    pub child_round: Requant,
+    /// Child update on `i64` words: `coeff` has at most 57 bits beside the sign, so every
+    /// exact intermediate of the update fits an `i64` (`evaluator::child`).
+    pub child64: bool,
+    /// The interval adders' lo/hi: coefficient words rounded outward into `bounds`.
+    pub bounds_dir: evaluator::Directed,
+    /// Address generation: (pixel centre, one fraction bit) × texpos, texpos + texpos,
+    /// depth × texpos.
+    pub pos_half: Mul,
+    pub pos_add: Add,
+    pub pos_depth: Mul,
+    /// (t + 1)/2 into the texcoord word.
+    pub coord: Requant,
+    /// LOD: log2 + log2, log2 → lod.
+    pub lod_add: Add,
+    pub lod_req: Requant,
+    /// Filter: a coordinate's fraction (texcoord fraction bits) → weight, the LOD
+    /// fraction → weight, 1 − t (weight), texel × weight, texel + texel.
+    pub split_weight: Requant,
+    pub lod_weight: Requant,
+    pub weight_sub: Add,
+    pub lerp_mul: Mul,
+    pub lerp_add: Add,
+    /// Medium: (R+G+B) × ⅓ → opac, 1 − opac, density × opac → extinction,
+    /// colour × texel → colour.
+    pub opac_mean: Mul,
+    pub opac_sub: Add,
+    pub medium_sigma: Mul,
+    pub medium_colour: Mul,
+    /// Mix: extinction sums, σ × colour → wcolour, wcolour sums, wcolour × 1/Σσ → colour.
+    pub mix_sigma: Add,
+    pub mix_mul: Mul,
+    pub mix_add: Add,
+    pub mix_colour: Mul,
+    /// Accumulator: depth − depth, depth × recip, depth × depth (length), extinction ×
+    /// 1/ln 2 → sigma, depth × sigma → exp_arg, −exp_arg, 1 − T → opacity, opacity × T,
+    /// colour × opacity, colour + colour, T × T, colour × T.
+    pub depth_sub: Add,
+    pub depth_recip: Mul,
+    pub depth_mul: Mul,
+    pub sigma2: Mul,
+    pub exp_x: Mul,
+    pub exp_neg: Requant,
+    pub opacity_p: Add,
+    pub opacity_w: Mul,
+    pub colour_w: Mul,
+    pub colour_add: Add,
+    pub t_mul: Mul,
+    pub colour_t: Mul,
+}
+
+impl Ops {
+    fn new(cfg: &DatapathConfig) -> Ops {
+        let c = cfg;
+        let tc_fb = c.texcoord.frac_bits.max(0);
+        let sum_fmt = QFormat::unsigned(c.texel.total_bits.saturating_add(2), c.texel.frac_bits);
+        Ops {
+            child_round: Requant::requantise(
+                &QFormat::signed(64, c.coeff.frac_bits.saturating_add(3)),
+                &c.coeff,
+            ),
+            child64: c.coeff.total_bits as u32 - c.coeff.signed as u32 <= 57,
+            bounds_dir: evaluator::Directed::new(&c.coeff, &c.bounds),
+            pos_half: Mul::new(&QFormat::signed(40, 1), &c.texpos, &c.texpos),
+            pos_add: Add::new(&c.texpos, &c.texpos, &c.texpos),
+            pos_depth: Mul::new(&c.depth, &c.texpos, &c.texpos),
+            coord: scaled_op(c.texpos.frac_bits as i32 + 1, &c.texcoord),
+            lod_add: Add::new(&c.log2, &c.log2, &c.log2),
+            lod_req: Requant::requantise(&c.log2, &c.lod),
+            split_weight: Requant::requantise(&QFormat::signed(64, tc_fb), &c.weight),
+            lod_weight: Requant::requantise(&c.lod, &c.weight),
+            weight_sub: Add::new(&c.weight, &c.weight, &c.weight),
+            lerp_mul: Mul::new(&c.texel, &c.weight, &c.texel),
+            lerp_add: Add::new(&c.texel, &c.texel, &c.texel),
+            opac_mean: Mul::new(&sum_fmt, &c.opac, &c.opac),
+            opac_sub: Add::new(&c.opac, &c.opac, &c.opac),
+            medium_sigma: Mul::new(&c.extinction, &c.opac, &c.extinction),
+            medium_colour: Mul::new(&c.colour, &c.texel, &c.colour),
+            mix_sigma: Add::new(&c.extinction, &c.extinction, &c.extinction),
+            mix_mul: Mul::new(&c.extinction, &c.colour, &c.wcolour),
+            mix_add: Add::new(&c.wcolour, &c.wcolour, &c.wcolour),
+            mix_colour: Mul::new(&c.wcolour, &c.sigma_recip, &c.colour),
+            depth_sub: Add::new(&c.depth, &c.depth, &c.depth),
+            depth_recip: Mul::new(&c.depth, &c.recip, &c.depth),
+            depth_mul: Mul::new(&c.depth, &c.depth, &c.depth),
+            sigma2: Mul::new(&c.extinction, &c.sigma, &c.sigma),
+            exp_x: Mul::new(&c.depth, &c.sigma, &c.exp_arg),
+            exp_neg: Requant::requantise(&c.exp_arg, &c.exp_arg),
+            opacity_p: Add::new(&c.transparency, &c.transparency, &c.opacity),
+            opacity_w: Mul::new(&c.opacity, &c.transparency, &c.opacity),
+            colour_w: Mul::new(&c.colour, &c.opacity, &c.colour),
+            colour_add: Add::new(&c.colour, &c.colour, &c.colour),
+            t_mul: Mul::new(&c.transparency, &c.transparency, &c.transparency),
+            colour_t: Mul::new(&c.colour, &c.transparency, &c.colour),
+        }
+    }
+}
+
+/// [`scaled`] by a fixed `frac`, prepared.
+fn scaled_op(frac: i32, out: &QFormat) -> Requant {
+    const INT: QFormat = QFormat::signed(120, 0);
+    if frac >= 0 {
+        Requant::shr(&INT, frac as u32, out)
+    } else {
+        Requant::shl(&INT, frac.unsigned_abs(), out)
+    }
 }
 
 impl Units {
@@ -116,6 +234,7 @@ impl Units {
             spec_exp2_unit: Exp2::new(cfg.exp2_lut, cfg.spec_log, cfg.normal)?,
             third: constant(1.0 / 3.0, &cfg.opac),
             inv_ln2: constant(std::f64::consts::LOG2_E, &cfg.sigma),
+            ops: Ops::new(cfg),
         })
     }
 }

@@ -17,10 +17,10 @@
 //! The texel cache of the cycle model is fed by [`for_each_tap`] from the same coordinate
 //! and LOD words as the filter, so the lines it fetches are the texels the filter reads.
 
-use super::{counted, quant, scaled, Units};
+use super::{counted, quant, Units};
 use glam::DVec3;
 use vv_fixed::lut::FunctionUnit;
-use vv_fixed::{arith, EventSink, QFormat};
+use vv_fixed::{EventSink, Status};
 use vv_scene::def::{Filter, Parameterization};
 use vv_scene::{Camera, Material, OpacityFrom, Texture};
 
@@ -79,18 +79,17 @@ pub fn position<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
-    let f = u.texpos.fmt;
-    // Pixel centres x + ½ are exact with one fraction bit.
-    let half = QFormat::signed(40, 1);
+    let o = &u.ops;
+    // Pixel centres x + ½ are exact with one fraction bit (`Ops::pos_half`).
     let (sx, sy) = (2 * x as i128 + 1, 2 * y as i128 + 1);
     let mut t = [0; 3];
     for k in 0..3 {
-        let a = counted(&u.texpos, arith::mul(sx, &half, ts.rx[k], &f, &f), sink);
-        let b = counted(&u.texpos, arith::mul(sy, &half, ts.ry[k], &f, &f), sink);
-        let r = counted(&u.texpos, arith::add(ts.r0[k], &f, a, &f, &f), sink);
-        let r = counted(&u.texpos, arith::add(r, &f, b, &f, &f), sink);
-        let dr = counted(&u.texpos, arith::mul(d, &u.depth.fmt, r, &f, &f), sink);
-        t[k] = counted(&u.texpos, arith::add(ts.eye[k], &f, dr, &f, &f), sink);
+        let a = counted(&u.texpos, o.pos_half.apply(sx, ts.rx[k]), sink);
+        let b = counted(&u.texpos, o.pos_half.apply(sy, ts.ry[k]), sink);
+        let r = counted(&u.texpos, o.pos_add.apply(ts.r0[k], a), sink);
+        let r = counted(&u.texpos, o.pos_add.apply(r, b), sink);
+        let dr = counted(&u.texpos, o.pos_depth.apply(d, r), sink);
+        t[k] = counted(&u.texpos, o.pos_add.apply(ts.eye[k], dr), sink);
     }
     t
 }
@@ -103,13 +102,7 @@ pub fn coords<S: EventSink>(tex: &Texture, t: [i128; 3], u: &Units, sink: &mut S
         Parameterization::Layered => {
             let one = 1i128 << f.frac_bits.max(0);
             // (t + 1)/2: an add and a shift, one rounding into the texcoord word.
-            t.map(|c| {
-                counted(
-                    &u.texcoord,
-                    scaled(c + one, f.frac_bits as i32 + 1, &u.texcoord.fmt),
-                    sink,
-                )
-            })
+            t.map(|c| counted(&u.texcoord, u.ops.coord.apply(c + one), sink))
         }
         Parameterization::Spherical => {
             let p = DVec3::from(t.map(|c| f.to_f64(c)));
@@ -137,13 +130,9 @@ pub fn lod<S: EventSink>(tex: &Texture, ts: &TexSetup, len: i128, u: &Units, sin
     u.log2.count(lg, st, sink);
     sink.lut(u.log2.id, len, lg);
     let f = u.log2.fmt;
-    let s = counted(&u.log2, arith::add(lg, &f, ts.lod_offset, &f, &f), sink);
+    let s = counted(&u.log2, u.ops.lod_add.apply(lg, ts.lod_offset), sink);
     let max = (tex.max_level() as i128) << f.frac_bits.max(0);
-    counted(
-        &u.lod,
-        arith::requantise(s.clamp(0, max), &f, &u.lod.fmt),
-        sink,
-    )
+    counted(&u.lod, u.ops.lod_req.apply(s.clamp(0, max)), sink)
 }
 
 /// Coordinates and LOD of one texture read of a segment through pixel (x, y) with midpoint
@@ -164,8 +153,66 @@ pub fn address<S: EventSink>(
     (coords(tex, t, u, sink), lod(tex, ts, len, u, sink))
 }
 
+/// A texture's MIP pyramid as texel words: every texel quantised once into the texel
+/// format at setup (the texture memory holds texel words), with the status of each
+/// quantisation, which every read of the texel counts on the `texel` datapath as a
+/// quantisation at the read would. No float conversion per tap.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TexelWords {
+    levels: Vec<LevelWords>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct LevelWords {
+    dims: [usize; 3],
+    texels: Vec<TexelWord>,
+}
+
+/// One texel: its three words (the raw word's low 64 bits: a format has at most 64) and,
+/// per channel c, the overflow (bit 2c) and inexact (bit 2c + 1) flags of their
+/// quantisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct TexelWord {
+    w: [i64; 3],
+    st: u8,
+}
+
+/// Bytes of one texel of [`TexelWords`] (for the memory estimate).
+pub const TEXEL_WORD_BYTES: usize = std::mem::size_of::<TexelWord>();
+
+/// Setup (host, f64): the texel words of `tex`, quantised as [`super::quant`] does (a NaN
+/// texel becomes 0 with an overflow).
+pub fn texel_words(tex: &Texture, u: &Units) -> TexelWords {
+    let f = u.texel.fmt;
+    let word = |v: f32| match f.from_f64(v as f64) {
+        Ok((r, st)) => (r as i64, st.overflow as u8 | (st.inexact as u8) << 1),
+        Err(_) => (0, 1),
+    };
+    TexelWords {
+        levels: tex
+            .levels
+            .iter()
+            .map(|l| LevelWords {
+                dims: l.dims,
+                texels: l
+                    .texels
+                    .iter()
+                    .map(|t| {
+                        let c = t.map(word);
+                        TexelWord {
+                            w: c.map(|(r, _)| r),
+                            st: c[0].1 | c[1].1 << 2 | c[2].1 << 4,
+                        }
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+#[inline]
 fn texel<S: EventSink>(
-    tex: &Texture,
+    words: &TexelWords,
     level: usize,
     x: usize,
     y: usize,
@@ -173,22 +220,36 @@ fn texel<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
-    tex.levels[level]
-        .texel(x, y, z)
-        .map(|v| quant(&u.texel, v as f64, sink))
+    let l = &words.levels[level];
+    let t = l.texels[(z * l.dims[1] + y) * l.dims[0] + x];
+    let mut out = [0; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let st = t.st >> (2 * c);
+        let status = Status {
+            overflow: st & 1 != 0,
+            inexact: st & 2 != 0,
+        };
+        *o = if u.texel.fmt.signed {
+            t.w[c] as i128
+        } else {
+            t.w[c] as u64 as i128
+        };
+        u.texel.count(*o, status, sink);
+    }
+    out
 }
 
 /// a·(1 − t) + b·t in the texel format, t a weight word.
+#[inline]
 fn lerp<S: EventSink>(a: [i128; 3], b: [i128; 3], t: i128, u: &Units, sink: &mut S) -> [i128; 3] {
-    let tf = u.texel.fmt;
-    let wf = u.weight.fmt;
-    let one = 1i128 << wf.frac_bits.max(0);
-    let s = counted(&u.weight, arith::sub(one, &wf, t, &wf, &wf), sink);
+    let o = &u.ops;
+    let one = 1i128 << u.weight.fmt.frac_bits.max(0);
+    let s = counted(&u.weight, o.weight_sub.sub(one, t), sink);
     let mut out = [0; 3];
     for k in 0..3 {
-        let pa = counted(&u.texel, arith::mul(a[k], &tf, s, &wf, &tf), sink);
-        let pb = counted(&u.texel, arith::mul(b[k], &tf, t, &wf, &tf), sink);
-        out[k] = counted(&u.texel, arith::add(pa, &tf, pb, &tf, &tf), sink);
+        let pa = counted(&u.texel, o.lerp_mul.apply(a[k], s), sink);
+        let pb = counted(&u.texel, o.lerp_mul.apply(b[k], t), sink);
+        out[k] = counted(&u.texel, o.lerp_add.apply(pa, pb), sink);
     }
     out
 }
@@ -228,6 +289,7 @@ fn bilinear_taps(
 
 fn bilinear<S: EventSink>(
     tex: &Texture,
+    words: &TexelWords,
     level: usize,
     uvw: [i128; 3],
     u: &Units,
@@ -235,16 +297,9 @@ fn bilinear<S: EventSink>(
 ) -> [i128; 3] {
     let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
     let (taps, z, fr) = bilinear_taps(tex.levels[level].dims, uvw, fb);
-    let frac_fmt = QFormat::signed(64, fb as i8);
-    let w = |f: i128, sink: &mut S| {
-        counted(
-            &u.weight,
-            arith::requantise(f, &frac_fmt, &u.weight.fmt),
-            sink,
-        )
-    };
+    let w = |f: i128, sink: &mut S| counted(&u.weight, u.ops.split_weight.apply(f), sink);
     let (tx, ty) = (w(fr[0], sink), w(fr[1], sink));
-    let t = taps.map(|(x, y)| texel(tex, level, x, y, z, u, sink));
+    let t = taps.map(|(x, y)| texel(words, level, x, y, z, u, sink));
     let top = lerp(t[0], t[1], tx, u, sink);
     let bot = lerp(t[2], t[3], tx, u, sink);
     lerp(top, bot, ty, u, sink)
@@ -309,9 +364,11 @@ pub fn for_each_tap(
 }
 
 /// Filtered texel (texel format) at coordinates `uvw` (texcoord words) and level of detail
-/// `lod_raw` (lod word), with the texture's filter.
+/// `lod_raw` (lod word), with the texture's filter; `words` are `tex`'s texel words
+/// ([`texel_words`]).
 pub fn sample<S: EventSink>(
     tex: &Texture,
+    words: &TexelWords,
     uvw: [i128; 3],
     lod_raw: i128,
     u: &Units,
@@ -322,7 +379,7 @@ pub fn sample<S: EventSink>(
     if tex.filter == Filter::Nearest {
         let [nx, ny, nz] = tex.levels[l0].dims;
         return texel(
-            tex,
+            words,
             l0,
             index(uvw[0], nx, fb),
             index(uvw[1], ny, fb),
@@ -331,16 +388,12 @@ pub fn sample<S: EventSink>(
             sink,
         );
     }
-    let a = bilinear(tex, l0, uvw, u, sink);
+    let a = bilinear(tex, words, l0, uvw, u, sink);
     let Some(l1) = l1 else {
         return a;
     };
-    let b = bilinear(tex, l1, uvw, u, sink);
-    let t = counted(
-        &u.weight,
-        arith::requantise(frac, &u.lod.fmt, &u.weight.fmt),
-        sink,
-    );
+    let b = bilinear(tex, words, l1, uvw, u, sink);
+    let t = counted(&u.weight, u.ops.lod_weight.apply(frac), sink);
     lerp(a, b, t, u, sink)
 }
 
@@ -386,31 +439,20 @@ pub fn medium<S: EventSink>(
     let Some(t) = texel else {
         return (mc.density, mc.colour);
     };
-    let tf = u.texel.fmt;
-    let of = u.opac.fmt;
+    let o = &u.ops;
+    // The sum has two more integer bits than the texel word (`Ops::opac_mean`).
     let sum = t[0] + t[1] + t[2];
-    let sum_fmt = QFormat::unsigned(tf.total_bits + 2, tf.frac_bits);
-    let mean = counted(&u.opac, arith::mul(sum, &sum_fmt, u.third, &of, &of), sink);
+    let mean = counted(&u.opac, o.opac_mean.apply(sum, u.third), sink);
     let opac = if mc.inverse {
-        let one = 1i128 << of.frac_bits.max(0);
-        counted(&u.opac, arith::sub(one, &of, mean, &of, &of), sink)
+        let one = 1i128 << u.opac.fmt.frac_bits.max(0);
+        counted(&u.opac, o.opac_sub.sub(one, mean), sink)
     } else {
         mean
     };
-    let ef = u.extinction.fmt;
-    let sigma = counted(
-        &u.extinction,
-        arith::mul(mc.density, &ef, opac, &of, &ef),
-        sink,
-    );
-    let cf = u.colour.fmt;
+    let sigma = counted(&u.extinction, o.medium_sigma.apply(mc.density, opac), sink);
     let mut c = [0; 3];
     for k in 0..3 {
-        c[k] = counted(
-            &u.colour,
-            arith::mul(mc.colour[k], &cf, t[k], &tf, &cf),
-            sink,
-        );
+        c[k] = counted(&u.colour, o.medium_colour.apply(mc.colour[k], t[k]), sink);
     }
     (sigma, c)
 }
@@ -425,20 +467,11 @@ pub struct Mix {
 
 /// Adds one medium to the mix.
 pub fn mix_add<S: EventSink>(mix: &mut Mix, sigma: i128, c: [i128; 3], u: &Units, sink: &mut S) {
-    let ef = u.extinction.fmt;
-    let wf = u.wcolour.fmt;
-    mix.sigma = counted(
-        &u.extinction,
-        arith::add(mix.sigma, &ef, sigma, &ef, &ef),
-        sink,
-    );
+    let o = &u.ops;
+    mix.sigma = counted(&u.extinction, o.mix_sigma.apply(mix.sigma, sigma), sink);
     for k in 0..3 {
-        let p = counted(
-            &u.wcolour,
-            arith::mul(sigma, &ef, c[k], &u.colour.fmt, &wf),
-            sink,
-        );
-        mix.wc[k] = counted(&u.wcolour, arith::add(mix.wc[k], &wf, p, &wf, &wf), sink);
+        let p = counted(&u.wcolour, o.mix_mul.apply(sigma, c[k]), sink);
+        mix.wc[k] = counted(&u.wcolour, o.mix_add.apply(mix.wc[k], p), sink);
     }
 }
 
@@ -453,12 +486,9 @@ pub fn mix_resolve<S: EventSink>(mix: &Mix, u: &Units, sink: &mut S) -> Option<(
     let (r, st) = u.sigma_recip_unit.eval_raw(mix.sigma);
     u.sigma_recip.count(r, st, sink);
     sink.lut(u.sigma_recip.id, mix.sigma, r);
-    let rf = u.sigma_recip.fmt;
-    let cf = u.colour.fmt;
-    let wf = u.wcolour.fmt;
     let c = mix
         .wc
-        .map(|w| counted(&u.colour, arith::mul(w, &wf, r, &rf, &cf), sink));
+        .map(|w| counted(&u.colour, u.ops.mix_colour.apply(w, r), sink));
     Some((s2, c))
 }
 
@@ -494,6 +524,7 @@ mod tests {
             let mut reg = DatapathRegistry::new();
             let u = Units::new(&arch.datapath, &mut reg).unwrap();
             let ts = setup(tex, cam, 0.0, &u, &mut reg);
+            let words = texel_words(tex, &u);
             for i in 0..200u32 {
                 let (x, y) = ((i * 7) % 16, (i * 3) % 16);
                 let depth = 2.0 + 6.0 * (i as f64 / 200.0);
@@ -504,7 +535,7 @@ mod tests {
                     let want = tex.sample(p, tex.lod(extent, 0.0));
                     let len = quant(&u.depth, extent, &mut reg);
                     let (uvw, l) = address(tex, &ts, x, y, d, len, &u, &mut reg);
-                    let got = sample(tex, uvw, l, &u, &mut reg);
+                    let got = sample(tex, &words, uvw, l, &u, &mut reg);
                     for c in 0..3 {
                         worst[k] = worst[k].max((u.texel.fmt.to_f64(got[c]) - want[c]).abs());
                     }
