@@ -275,17 +275,30 @@ fn prepared_extreme_words_agree() {
                             let m = prep::Mul::new(&g, &f, &f);
                             let ad = prep::Add::new(&g, &f, &f);
                             let sb = prep::Add::new(&f, &g, &f);
-                            assert_eq!(rq.is_fast(), f.fits_i64() && (g.frac_bits - f.frac_bits).abs() < 63);
+                            assert_eq!(
+                                rq.is_fast(),
+                                f.fits_i64() && (g.frac_bits - f.frac_bits).abs() < 63
+                            );
                             for &a in &vals {
-                                assert_eq!(rq.apply(a), arith::exact::requantise(a, &g, &f), "{a} {g:?} {f:?}");
+                                assert_eq!(
+                                    rq.apply(a),
+                                    arith::exact::requantise(a, &g, &f),
+                                    "{a} {g:?} {f:?}"
+                                );
                                 for &b in &vals {
                                     assert_eq!(m.apply(a, b), arith::exact::mul(a, &g, b, &f, &f));
                                     assert_eq!(ad.apply(a, b), arith::exact::add(a, &g, b, &f, &f));
                                     assert_eq!(sb.sub(a, b), arith::exact::sub(a, &f, b, &g, &f));
                                 }
                                 for n in [0u32, 1, 2, 62, 63, 64, 200] {
-                                    assert_eq!(prep::Requant::shr(&g, n, &f).apply(a), arith::exact::shr(a, &g, n, &f));
-                                    assert_eq!(prep::Requant::shl(&g, n, &f).apply(a), arith::exact::shl(a, &g, n, &f));
+                                    assert_eq!(
+                                        prep::Requant::shr(&g, n, &f).apply(a),
+                                        arith::exact::shr(a, &g, n, &f)
+                                    );
+                                    assert_eq!(
+                                        prep::Requant::shl(&g, n, &f).apply(a),
+                                        arith::exact::shl(a, &g, n, &f)
+                                    );
                                 }
                             }
                         }
@@ -297,6 +310,16 @@ fn prepared_extreme_words_agree() {
     let u64f = QFormat::unsigned(64, 0);
     assert!(!prep::Requant::requantise(&u64f, &u64f).is_fast());
     assert!(!prep::Requant::shr(&QFormat::signed(32, 0), 63, &QFormat::signed(32, 0)).is_fast());
-    assert!(prep::Mul::new(&QFormat::signed(32, 16), &QFormat::signed(32, 16), &QFormat::signed(32, 16)).is_fast());
-    assert!(!prep::Add::new(&QFormat::signed(32, -64), &QFormat::signed(32, 60), &QFormat::signed(32, 0)).is_fast());
+    assert!(prep::Mul::new(
+        &QFormat::signed(32, 16),
+        &QFormat::signed(32, 16),
+        &QFormat::signed(32, 16)
+    )
+    .is_fast());
+    assert!(!prep::Add::new(
+        &QFormat::signed(32, -64),
+        &QFormat::signed(32, 60),
+        &QFormat::signed(32, 0)
+    )
+    .is_fast());
 }

@@ -191,12 +191,7 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
 /// t = 2Aσ < 3·2^57, (t + b)·8 ≤ 2^62 and c·8 + Σ 2·2σ(t + 2b) < 2^60 + 30·2^57 < 2^63 —
 /// every exact value the i128 code forms, formed without overflow, hence the same words.
 #[inline]
-fn child_i64<S: EventSink>(
-    q: &FxQuadric,
-    halves: [Half; 3],
-    u: &Units,
-    sink: &mut S,
-) -> FxQuadric {
+fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &mut S) -> FxQuadric {
     debug_assert!(q.coefs().iter().all(|&v| u.coeff.fmt.contains_raw(v)));
     let a = q.a.map(|v| v as i64);
     let qb = q.b.map(|v| v as i64);
@@ -224,20 +219,41 @@ fn child_i64<S: EventSink>(
         c8 += two_sigma[j] * 2 * (t[j] + 2 * qb[j]);
     }
     exact[9] = c8;
-    let mut out = [0i128; 10];
+    let mut out = [0i64; 10];
     let mut err = q.err;
     for k in 0..10 {
         let (r, st) = u.ops.child_round.apply_i64(exact[k]);
         u.coeff.count(r, st, sink);
         err += WEIGHT[k] * st.inexact as u64;
-        out[k] = r;
+        out[k] = r as i64;
     }
-    let c = FxQuadric::from_coefs(out, q.exp, err.min(ERR_MAX));
+    let err = err.min(ERR_MAX);
     if u.cfg.renormalise {
-        renormalise(&c, u, sink)
-    } else {
-        c
+        // `renormalise` on the i64 words: the usual case, a left shift to the target bit
+        // (exact, and the words stay below 2^target); a right shift after growth rounds and
+        // is counted there.
+        let len = 64
+            - out
+                .iter()
+                .fold(0u64, |m, &x| m | x.unsigned_abs())
+                .leading_zeros();
+        let target = top_bit(u);
+        if len != 0 && len < target {
+            let n = target - len;
+            let err = if n >= 60 {
+                ERR_MAX
+            } else {
+                (err << n).min(ERR_MAX)
+            };
+            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), q.exp + n as i32, err);
+        }
+        let c = FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err);
+        if len > target {
+            return renormalise(&c, u, sink);
+        }
+        return c;
     }
+    FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err)
 }
 
 /// Block floating point: shifts all coefficients so the largest one's length is the target
@@ -246,7 +262,10 @@ fn child_i64<S: EventSink>(
 pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQuadric {
     let v = q.coefs();
     // The largest length is the length of the OR of the magnitudes.
-    let len = 128 - v.iter().fold(0u128, |m, &x| m | x.unsigned_abs()).leading_zeros();
+    let len = 128
+        - v.iter()
+            .fold(0u128, |m, &x| m | x.unsigned_abs())
+            .leading_zeros();
     if len == 0 {
         return *q;
     }
@@ -313,21 +332,40 @@ pub fn bounds_widened<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
-    let a = &q.a;
-    let mut spread = 0i128;
-    for v in [q.b[0], q.b[1], q.b[2]] {
-        spread += v.abs();
-    }
-    for v in [a[3], a[4], a[5]] {
-        spread += 2 * v.abs();
-    }
-    if widen {
-        spread += q.err as i128;
-    }
-    let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
-    let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
-    let lo = q.c + neg - spread;
-    let hi = q.c + pos + spread;
+    let (lo, hi) = if u.ops.child64 {
+        // Coefficient words of at most 57 bits beside the sign and err ≤ 2^60: every sum
+        // below is under 2^62 in magnitude, so the same sums on i64 words.
+        let a = q.a.map(|v| v as i64);
+        let mut spread = 0i64;
+        for v in [q.b[0], q.b[1], q.b[2]] {
+            spread += (v as i64).abs();
+        }
+        for v in [a[3], a[4], a[5]] {
+            spread += 2 * v.abs();
+        }
+        if widen {
+            spread += q.err as i64;
+        }
+        let neg: i64 = a[..3].iter().map(|&v| v.min(0)).sum();
+        let pos: i64 = a[..3].iter().map(|&v| v.max(0)).sum();
+        let c = q.c as i64;
+        ((c + neg - spread) as i128, (c + pos + spread) as i128)
+    } else {
+        let a = &q.a;
+        let mut spread = 0i128;
+        for v in [q.b[0], q.b[1], q.b[2]] {
+            spread += v.abs();
+        }
+        for v in [a[3], a[4], a[5]] {
+            spread += 2 * v.abs();
+        }
+        if widen {
+            spread += q.err as i128;
+        }
+        let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
+        let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
+        (q.c + neg - spread, q.c + pos + spread)
+    };
     // The adder tree is exact (docs/FIXED_POINT.md, "Widths that are exact"); the result is
     // rounded outward into the bounds word (lo down, hi up), with its overflow mode.
     let lo = counted(&u.bounds, u.ops.bounds_dir.apply(lo, false), sink);
@@ -807,8 +845,9 @@ mod tests {
             }
         }
 
-        /// The child update on i64 words (chosen at setup for coefficient words of at most
-        /// 57 bits beside the sign) gives the i128 update's words, status counts and error.
+        /// The child update and the interval sums on i64 words (chosen at setup for
+        /// coefficient words of at most 57 bits beside the sign) give the i128 code's words,
+        /// status counts, error bound and ranges.
         #[test]
         fn child_i64_equals_child_i128(l in arb_local(), path in prop::collection::vec(arb_half(), 1..24),
                                        narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58) {
@@ -826,6 +865,8 @@ mod tests {
                 q = child(&q, *h, &u, &mut r64);
                 p = child(&p, *h, &wide, &mut r128);
                 prop_assert_eq!(q, p);
+                prop_assert_eq!(bounds(&q, &u, &mut r64), bounds(&p, &wide, &mut r128));
+                prop_assert_eq!(nominal_bounds(&q, &u, &mut r64), nominal_bounds(&p, &wide, &mut r128));
             }
             let c64 = r64.counters(u.coeff.id).unwrap();
             let c128 = r128.counters(u.coeff.id).unwrap();
