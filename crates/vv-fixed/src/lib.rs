@@ -12,6 +12,8 @@
 //!   can say where precision ran out and how many bits each word needs.
 //! * [`cordic`] — a vectoring CORDIC (atan2 and magnitude by shifts and adds, binary
 //!   angles) with a configurable iteration count and a stated error bound.
+//! * [`prep`] — the same operations prepared once per operation site at setup
+//!   (formats fixed, the 64-bit path chosen then), for the datapaths' hot loops.
 //! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -49,6 +51,7 @@ mod counters;
 mod format;
 mod fx;
 pub mod lut;
+pub mod prep;
 mod wide;
 
 pub use arith::Status;
