@@ -356,6 +356,25 @@ pub fn run_sampled(
     observers: &mut [&mut dyn vv_sim::Observer<Msg>],
     sample_every: Option<u64>,
 ) -> Result<CycleRun, SimError> {
+    run_wired(setup, observers, sample_every, None)
+}
+
+/// The cycle model on some tiles of the frame alone: `tiles[t]` (raster order, tiles of
+/// `cycle.tile_size`) says whether tile t is simulated; the others belong to no pipeline
+/// (never traversed, their pixels count as done and stay background; their pipeline
+/// resolves only the simulated ones). The estimate of `vvsim run --sample` is built on such
+/// runs (`docs/PERFORMANCE.md`, "Sampled runs"). With every tile set it is [`run`]. The
+/// dynamic mapping hands out every tile and is not supported (`vvsim run` refuses it).
+pub fn run_tiles<'s>(setup: &'s Setup<'_>, tiles: &'s [bool]) -> Result<CycleRun, SimError> {
+    run_wired(setup, &mut [], None, Some(tiles))
+}
+
+fn run_wired<'s>(
+    setup: &'s Setup<'_>,
+    observers: &mut [&mut dyn vv_sim::Observer<Msg>],
+    sample_every: Option<u64>,
+    sample: Option<&'s [bool]>,
+) -> Result<CycleRun, SimError> {
     let cfg = setup.arch.cycle;
     let u = cfg.units;
     let mut e: Engine<Msg, Hw<'_, '_>> = Engine::new(EngineConfig {
@@ -384,6 +403,7 @@ pub fn run_sampled(
             tile: cfg.tile_size,
             mapping: cfg.mapping,
             current: None,
+            sample,
         };
         let links = subdivision::Links {
             from_setup: l.from_setup,

@@ -358,6 +358,7 @@ pub fn replay_with(
             tile: cfg.tile_size,
             mapping: cfg.mapping,
             current: None,
+            sample: None,
         };
         let to_tex = (stage <= Stage::Texture)
             .then(|| link(&mut e, f("subdivision->texture"), l.subdivision_to_texture))

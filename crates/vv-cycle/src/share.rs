@@ -8,13 +8,18 @@ pub use vv_pipeline::timing::Mapping;
 
 /// One pipeline's share of the screen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Share {
+pub struct Share<'m> {
     pub index: u32,
     pub count: u32,
     pub tile: u32,
     pub mapping: Mapping,
     /// Dynamic mapping: the tile being worked on (None before the first, after the last).
     pub current: Option<u32>,
+    /// A sampled run ([`crate::run_tiles`]): per tile in raster order, whether it is
+    /// simulated; squares above tile size are owned as without a sample (the top of the
+    /// tree is walked as in the full frame), the nodes of the other tiles are never made and
+    /// those tiles are not resolved (background). None: every tile.
+    pub sample: Option<&'m [bool]>,
 }
 
 /// Spreads the bits of a 16-bit value over the even bit positions.
@@ -46,14 +51,20 @@ pub fn tile_index(tx: u32, ty: u32, w: u32, tile: u32) -> u32 {
 }
 
 /// Whether square (x0, y0, size), clipped to the image, holds a tile of this share.
-pub fn owns(share: Share, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bool {
+pub fn owns(share: Share<'_>, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bool {
     let Share {
         index,
         count,
         tile,
         mapping,
         current,
+        sample,
     } = share;
+    let tiles_x = w.div_ceil(tile);
+    // A sampled run walks the nodes above tile size as the full frame does (their cost is
+    // then in the run with no tile, not extrapolated); below, only the sampled tiles.
+    let sampled =
+        |tx: u32, ty: u32| size > tile || sample.is_none_or(|m| m[(ty * tiles_x + tx) as usize]);
     let t0x = x0 / tile;
     let t0y = y0 / tile;
     let t1x = (x0 + size).min(w).div_ceil(tile).max(t0x + 1);
@@ -62,16 +73,15 @@ pub fn owns(share: Share, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bool {
         let Some(t) = current else {
             return false;
         };
-        let tiles_x = w.div_ceil(tile);
         let (tx, ty) = (t % tiles_x, t / tiles_x);
-        return (t0x..t1x).contains(&tx) && (t0y..t1y).contains(&ty);
+        return (t0x..t1x).contains(&tx) && (t0y..t1y).contains(&ty) && sampled(tx, ty);
     }
-    if count == 1 {
+    if count == 1 && sample.is_none() {
         return true;
     }
     for ty in t0y..t1y {
         for tx in t0x..t1x {
-            if pipeline_of(mapping, tx, ty, count) == index {
+            if pipeline_of(mapping, tx, ty, count) == index && sampled(tx, ty) {
                 return true;
             }
         }
@@ -99,6 +109,7 @@ mod tests {
                             tile: 16,
                             mapping,
                             current: None,
+                            sample: None,
                         };
                         let owners = (0..count)
                             .filter(|&i| owns(share(i), tx * 16, ty * 16, 16, 256, 256))
@@ -127,11 +138,44 @@ mod tests {
             tile: 16,
             mapping: Mapping::Dynamic,
             current: Some(tile_index(2, 1, 256, 16)),
+            sample: None,
         };
         assert!(owns(s, 0, 0, 256, 256, 256));
         assert!(owns(s, 32, 16, 16, 256, 256));
         assert!(owns(s, 40, 20, 1, 256, 256));
         assert!(!owns(s, 48, 16, 16, 256, 256));
         assert!(!owns(Share { current: None, ..s }, 0, 0, 256, 256, 256));
+    }
+
+    #[test]
+    fn a_sampled_share_owns_only_its_sampled_tiles() {
+        // 4×4 tiles of 16 pixels; tiles 1 and 6 sampled.
+        let mut mask = [false; 16];
+        mask[1] = true;
+        mask[6] = true;
+        let s = Share {
+            index: 0,
+            count: 1,
+            tile: 16,
+            mapping: Mapping::Diagonal,
+            current: None,
+            sample: Some(&mask),
+        };
+        assert!(owns(s, 0, 0, 64, 64, 64), "the root holds a sampled tile");
+        assert!(owns(s, 16, 0, 16, 64, 64));
+        assert!(owns(s, 40, 20, 1, 64, 64), "a pixel of tile 6");
+        assert!(!owns(s, 0, 0, 16, 64, 64));
+        assert!(
+            !owns(s, 32, 32, 32, 64, 64),
+            "no sampled tile in that quarter"
+        );
+        let two = |index| Share {
+            count: 2,
+            index,
+            ..s
+        };
+        // Tile 1 is (1, 0): pipeline 1 of 2 under the diagonal mapping; tile 6 is (2, 1): 1.
+        assert!(!owns(two(0), 0, 0, 64, 64, 64));
+        assert!(owns(two(1), 0, 0, 64, 64, 64));
     }
 }

@@ -378,13 +378,14 @@ fn root_msg(root: &Node) -> Msg {
 }
 
 /// One pipeline's share of the screen: all of it, in tiles of `tile` pixels.
-fn whole_screen(tile: u32) -> Share {
+fn whole_screen(tile: u32) -> Share<'static> {
     Share {
         index: 0,
         count: 1,
         tile,
         mapping: Mapping::Diagonal,
         current: None,
+        sample: None,
     }
 }
 

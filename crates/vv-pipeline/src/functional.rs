@@ -760,9 +760,44 @@ pub fn render_observed<O: EventSink>(
     arch: &ArchConfig,
     observer: &mut O,
 ) -> Result<Render, FxError> {
+    Ok(render_tiled(scene, arch, observer, None)?.0)
+}
+
+/// [`render`], with the work also split by screen tile (`cycle.tile_size`, raster order):
+/// element t holds the counters of the nodes of at most tile size inside tile t (and of
+/// their leaves); the nodes above tile size, shared by several tiles, are in none of them, so
+/// the elements add up to `counters` minus that top of the tree. The same traversal, image
+/// and totals as [`render`]; `vvsim run --sample` stratifies tiles by this work.
+pub fn render_per_tile(
+    scene: &Scene,
+    arch: &ArchConfig,
+) -> Result<(Render, Vec<Counters>), FxError> {
+    let (r, tiles) = render_tiled(
+        scene,
+        arch,
+        &mut vv_fixed::NoCount,
+        Some(arch.cycle.tile_size),
+    )?;
+    Ok((r, tiles.unwrap_or_default()))
+}
+
+fn render_tiled<O: EventSink>(
+    scene: &Scene,
+    arch: &ArchConfig,
+    observer: &mut O,
+    tile: Option<u32>,
+) -> Result<(Render, Option<Vec<Counters>>), FxError> {
     let mut reg = DatapathRegistry::new();
     let setup = Setup::new(scene, arch, &mut reg)?;
     let n = setup.pixels();
+    let tiles = tile.map(|size| {
+        let count = setup.width.div_ceil(size) * setup.height.div_ceil(size);
+        PerTile {
+            size,
+            per: vec![Counters::default(); count as usize],
+            inside: false,
+        }
+    });
     let mut f = Functional {
         px: vec![setup.pixel_state(); n],
         done: vec![false; n],
@@ -772,6 +807,7 @@ pub fn render_observed<O: EventSink>(
         leaves: Vec::new(),
         reg: (reg, observer),
         setup: &setup,
+        tiles,
     };
     let root = setup.root(&mut f.reg);
     f.visit(root);
@@ -779,11 +815,28 @@ pub fn render_observed<O: EventSink>(
     for i in 0..n {
         image.rgb[i] = setup.resolve(&f.px[i], &mut f.reg);
     }
-    Ok(Render {
-        image,
-        counters: f.n,
-        fixed_point: f.reg.0.report(),
-    })
+    let mut counters = f.n;
+    let per = f.tiles.map(|t| t.per);
+    for c in per.iter().flatten() {
+        counters += c;
+    }
+    Ok((
+        Render {
+            image,
+            counters,
+            fixed_point: f.reg.0.report(),
+        },
+        per,
+    ))
+}
+
+/// The per-tile split of [`render_per_tile`]: while a node of at most tile size is visited,
+/// the traversal counts into its tile's counters.
+struct PerTile {
+    size: u32,
+    per: Vec<Counters>,
+    /// Inside a tile's subtree (its counters are swapped in).
+    inside: bool,
 }
 
 /// The functional model's state: the accumulator's pixels and the done-tree.
@@ -798,10 +851,30 @@ struct Functional<'s, 'a, O: EventSink> {
     /// Scratch buffers reused by every expansion.
     children: Vec<Node>,
     leaves: Vec<Leaf>,
+    tiles: Option<PerTile>,
 }
 
 impl<O: EventSink> Functional<'_, '_, O> {
-    fn visit(&mut self, mut node: Node) {
+    fn visit(&mut self, node: Node) {
+        if let Some(t) = self
+            .tiles
+            .as_mut()
+            .filter(|t| !t.inside && node.size <= t.size)
+        {
+            let tiles_x = self.setup.width.div_ceil(t.size);
+            let k = ((node.y0 / t.size) * tiles_x + node.x0 / t.size) as usize;
+            t.inside = true;
+            std::mem::swap(&mut self.n, &mut t.per[k]);
+            self.visit_node(node);
+            let t = self.tiles.as_mut().expect("still split");
+            std::mem::swap(&mut self.n, &mut t.per[k]);
+            t.inside = false;
+            return;
+        }
+        self.visit_node(node);
+    }
+
+    fn visit_node(&mut self, mut node: Node) {
         self.n.nodes_visited += 1;
         if self.tree.all_done(node.x0, node.y0, node.size) {
             self.n.culled_by_done += 1;

@@ -23,6 +23,6 @@ pub mod timing;
 
 pub use arch::{ArchConfig, DatapathConfig, BASELINE_RON, NARROW_RON};
 pub use datapath::Units;
-pub use functional::{render, render_observed, Render};
+pub use functional::{render, render_observed, render_per_tile, Render};
 pub use overrides::{Override, OverrideError};
 pub use timing::CycleConfig;

@@ -57,7 +57,7 @@ pub struct Accumulator<'s, 'a> {
     setup: &'s Setup<'a>,
     links: Links,
     p: AccumulatorParams,
-    share: Share,
+    share: Share<'s>,
     /// Every pixel of the frame (a pipeline only ever touches its own tiles' pixels).
     pub pixels: Vec<Pixel>,
     pub done: Vec<bool>,
@@ -107,7 +107,7 @@ pub struct Accumulator<'s, 'a> {
 }
 
 impl<'s, 'a> Accumulator<'s, 'a> {
-    pub fn new(setup: &'s Setup<'a>, links: Links, p: AccumulatorParams, share: Share) -> Self {
+    pub fn new(setup: &'s Setup<'a>, links: Links, p: AccumulatorParams, share: Share<'s>) -> Self {
         let mut reg = setup.registry.clone();
         reg.reset();
         let (w, h) = (setup.width, setup.height);

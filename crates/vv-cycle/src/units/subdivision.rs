@@ -58,7 +58,7 @@ pub struct Links {
 pub struct Subdivision<'s, 'a> {
     setup: &'s Setup<'a>,
     links: Links,
-    share: Share,
+    share: Share<'s>,
     p: SubdivisionParams,
     bound_test_culling: bool,
     stack: Vec<Slot>,
@@ -102,7 +102,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
     pub fn new(
         setup: &'s Setup<'a>,
         links: Links,
-        share: Share,
+        share: Share<'s>,
         p: SubdivisionParams,
         bound_test_culling: bool,
     ) -> Self {
@@ -145,9 +145,15 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         if share.mapping == Mapping::Dynamic {
             return sub;
         }
+        // (A sampled run's unsampled tiles stay open: the tree above tile size is walked as
+        // in the full frame, `share::owns`.)
+        let whole = Share {
+            sample: None,
+            ..share
+        };
         for y in 0..setup.height {
             for x in 0..setup.width {
-                if !sub.owns(x, y, 1) {
+                if !owns(whole, x, y, 1, setup.width, setup.height) {
                     sub.mark(x, y);
                 }
             }
