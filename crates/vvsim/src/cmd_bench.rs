@@ -105,7 +105,7 @@ fn figure(mut v: Vec<f64>) -> Figure {
     Figure { median, spread }
 }
 
-fn machine() -> String {
+pub(crate) fn machine() -> String {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let model = std::fs::read_to_string("/proc/cpuinfo")
         .ok()

@@ -23,13 +23,16 @@ pub(crate) fn run(
     allow_overflow: bool,
     arch_args: &ArchArgs,
     g: &GoldenArgs,
+    fast: &crate::fast::FastArgs,
 ) -> Result<(), Fail> {
     let (arch, arch_name) = load_arch(arch_args)?;
+    // The fast modes run the bit-true model and (--sample) cycle-model runs on a part of
+    // the frame only (crate::fast).
     let models = Models {
-        cycle: true,
+        cycle: fast.sample.is_some() || !fast.active(),
         fixed: true,
-        float: true,
-        truth: !no_truth,
+        float: !fast.active(),
+        truth: !no_truth && !fast.active(),
     };
     let scene = load_scene(args, &arch, models)?;
     warn_naive_ticking(&arch);
@@ -57,7 +60,7 @@ pub(crate) fn run(
     // Nothing this command reads (scene, architecture, texture layers) may be overwritten.
     let files = input_files(args, arch_args, &scene);
     let inputs: Vec<&Path> = files.iter().map(PathBuf::as_path).collect();
-    let outputs = [
+    let full_outputs = [
         "image.png",
         "float.png",
         "fixed.png",
@@ -73,6 +76,12 @@ pub(crate) fn run(
         "throughput.svg",
         "report.html",
     ];
+    let fast_outputs = ["fixed.png", "config.ron", "report.json", "report.md"];
+    let outputs: &[&str] = if fast.active() {
+        &fast_outputs
+    } else {
+        &full_outputs
+    };
     // Every output path is checked before any model runs; a folder this run created is
     // removed again when a check fails.
     let created = !out.exists();
@@ -99,6 +108,16 @@ pub(crate) fn run(
         .scene
         .as_ref()
         .map_or(DEFAULT_SCENE_NAME.to_string(), |p| p.display().to_string());
+    if fast.active() {
+        let run = crate::fast::run_fast(fast, &scene, name, &arch, arch_name, &arch_args.set)
+            .inspect_err(|_| {
+                if created {
+                    let _ = std::fs::remove_dir(out);
+                }
+            })?;
+        let config_ron = crate::simulate::config_ron(&scene, &arch, &arch_args.set)?;
+        return crate::fast::write(out, &run, &config_ron);
+    }
     let sim = simulate(PointInputs {
         scene: &scene,
         scene_name: name,

@@ -37,8 +37,31 @@ impl BoundEstimate {
 /// The estimate from the bit-true functional model's counters `c` of a frame of `pixels`
 /// pixels with `objects` objects.
 pub(crate) fn bound(c: &Counters, arch: &ArchConfig, pixels: u64, objects: u64) -> BoundEstimate {
+    let units = unit_bounds(c, arch, pixels, objects, arch.cycle.pipelines.max(1));
+    let (unit, cycles) = units.iter().fold(
+        ("setup", 0),
+        |b, (k, v)| if *v > b.1 { (*k, *v) } else { b },
+    );
+    BoundEstimate {
+        cycles,
+        unit,
+        units,
+        error_vs_cycles: None,
+    }
+}
+
+/// Per unit kind, the cycles of work `c` (of `pixels` pixels and `objects` objects) at peak
+/// rate, spread evenly over `pipelines` (the setup unit is shared). `vvsim run --sample`
+/// uses it per tile, with one pipeline, as the auxiliary variable of its ratio estimator.
+pub(crate) fn unit_bounds(
+    c: &Counters,
+    arch: &ArchConfig,
+    pixels: u64,
+    objects: u64,
+    pipelines: u32,
+) -> BTreeMap<&'static str, u64> {
     let u = &arch.cycle.units;
-    let p = u64::from(arch.cycle.pipelines.max(1));
+    let p = u64::from(pipelines.max(1));
     let per = |work: u64, rate: u32| work.div_ceil(u64::from(rate.max(1)) * p);
     let mut units = BTreeMap::new();
     units.insert(
@@ -59,16 +82,7 @@ pub(crate) fn bound(c: &Counters, arch: &ArchConfig, pixels: u64, objects: u64) 
         "accumulator",
         items.div_ceil(p) + per(pixels, u.accumulator.resolve_pixels_per_cycle),
     );
-    let (unit, cycles) = units.iter().fold(
-        ("setup", 0),
-        |b, (k, v)| if *v > b.1 { (*k, *v) } else { b },
-    );
-    BoundEstimate {
-        cycles,
-        unit,
-        units,
-        error_vs_cycles: None,
-    }
+    units
 }
 
 #[cfg(test)]

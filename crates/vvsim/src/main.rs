@@ -3,6 +3,7 @@
 //! is the run report. Every failure ends the process with one line on stderr and an exit code
 //! (`failure.rs`): 2 bad input, 3 the simulated hardware deadlocked, 4 a model bug.
 
+mod cmd_accuracy;
 mod cmd_bench;
 mod cmd_check;
 mod cmd_compare;
@@ -13,6 +14,7 @@ mod cmd_run;
 mod cmd_sweep;
 mod estimate;
 mod failure;
+mod fast;
 mod html;
 mod io;
 mod load;
@@ -180,6 +182,8 @@ enum Cmd {
         trace: trace_args::TraceArgs,
         #[command(flatten)]
         speed: simulate::SpeedArgs,
+        #[command(flatten)]
+        fast: fast::FastArgs,
     },
     /// Replay a captured trace (`vvsim run --capture LINK --trace-out FILE`): the units
     /// downstream of its link, driven by the recorded items alone, into OUT/image.png and
@@ -203,6 +207,11 @@ enum Cmd {
     },
     /// The simulator's own speed per shipped scene and model (docs/PERFORMANCE.md).
     Bench(cmd_bench::BenchArgs),
+    /// The simulator's run time against its cycle error: per shipped scene × architecture,
+    /// the full cycle model, `run --estimate bound` and `run --sample F --seed S` at several
+    /// fractions and seeds; writes OUT/accuracy.md, .json and a plot (docs/PERFORMANCE.md,
+    /// "Fast modes").
+    Accuracy(cmd_accuracy::AccuracyArgs),
     /// Run every point of a sweep file (configs/sweeps/*.ron) into DIR/points/ID/, then
     /// write results.csv, results.json, pareto.csv, plots and report.md (docs/EXPLORATION.md).
     /// Resumes a folder made by the same sweep file; exit code 5 when some points failed.
@@ -340,7 +349,9 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             golden,
             mut trace,
             speed,
+            fast,
         } => {
+            fast::check_exclusive(&fast, &trace)?;
             trace.inputs = Box::new(trace_args::RunInputs {
                 scene: scene.scene.clone(),
                 arch: arch.arch.clone(),
@@ -348,7 +359,15 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
             });
             trace_args::install(trace);
             simulate::install(speed);
-            cmd_run::run(&scene, &out, no_truth, allow_overflow, &arch, &golden)
+            cmd_run::run(
+                &scene,
+                &out,
+                no_truth,
+                allow_overflow,
+                &arch,
+                &golden,
+                &fast,
+            )
         }
         Cmd::Replay {
             trace,
@@ -374,5 +393,6 @@ fn dispatch(cmd: Cmd) -> Result<(), Fail> {
         }),
         Cmd::Merge { dirs, out } => cmd_merge::merge(&dirs, &out),
         Cmd::Bench(a) => cmd_bench::bench(&a),
+        Cmd::Accuracy(a) => cmd_accuracy::accuracy(&a),
     }
 }

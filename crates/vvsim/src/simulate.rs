@@ -108,6 +108,32 @@ pub(crate) struct Simulated {
     pub(crate) config_ron: String,
 }
 
+/// `config.ron`: the resolved configuration of a point.
+pub(crate) fn config_ron(
+    scene: &Scene,
+    arch: &ArchConfig,
+    overrides: &[String],
+) -> Result<String, Fail> {
+    #[derive(Serialize)]
+    struct Resolved<'a> {
+        scene: &'a vv_scene::SceneDef,
+        /// The architecture with every override (`--set` and the algorithm flags) applied.
+        arch: &'a ArchConfig,
+        /// The `--set` options, as given (already applied to `arch`).
+        overrides: &'a [String],
+        truth: TruthConfig,
+    }
+    Ok(ron::ser::to_string_pretty(
+        &Resolved {
+            scene: &scene.def,
+            arch,
+            overrides,
+            truth: TruthConfig::default(),
+        },
+        ron::ser::PrettyConfig::default(),
+    )?)
+}
+
 /// Runs the cycle, bit-true, float golden and (per `truth`) ground-truth models. A deadlock is
 /// exit code 3 and an engine error exit code 4 (`failure::sim_failure`); a cycle image that is
 /// not bit exact is returned (`report.bit_exact_vs_functional`), for the caller to write and
@@ -168,24 +194,7 @@ pub(crate) fn simulate(p: PointInputs<'_>) -> Result<Simulated, Fail> {
         Truth::Compute => (computed.as_ref(), Some(computed_s)),
         Truth::Given(t, s) => (Some(t), Some(s)),
     };
-    #[derive(Serialize)]
-    struct Resolved<'a> {
-        scene: &'a vv_scene::SceneDef,
-        /// The architecture with every override (`--set` and the algorithm flags) applied.
-        arch: &'a ArchConfig,
-        /// The `--set` options, as given (already applied to `arch`).
-        overrides: &'a [String],
-        truth: TruthConfig,
-    }
-    let config_ron = ron::ser::to_string_pretty(
-        &Resolved {
-            scene: &scene.def,
-            arch,
-            overrides: p.overrides,
-            truth: TruthConfig::default(),
-        },
-        ron::ser::PrettyConfig::default(),
-    )?;
+    let config_ron = config_ron(scene, arch, p.overrides)?;
     let creport = vv_cycle::report::CycleReport::new(
         &cycle,
         &arch.cycle,
