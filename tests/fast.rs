@@ -251,3 +251,27 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
         assert_eq!(f(&t["error"]), 0.0);
     }
 }
+
+/// The per-tile split of the bit-true model (the sample's strata and auxiliary work) is the
+/// same traversal: the same image and totals, and the tiles hold all but the top of the tree.
+#[test]
+fn the_per_tile_split_is_the_same_traversal() {
+    for name in ["figure4", "cloud", "quadrics"] {
+        let s = scene(name, 48);
+        let arch = vv_pipeline::ArchConfig::baseline();
+        let r = vv_pipeline::render(&s, &arch).unwrap();
+        let (t, per) = vv_pipeline::render_per_tile(&s, &arch).unwrap();
+        assert!(t.image == r.image, "{name}: the same image");
+        assert_eq!(t.counters, r.counters, "{name}: the same totals");
+        assert_eq!(per.len(), 9, "48² in tiles of 16");
+        let (tiles, all) = (
+            per.iter().map(|c| c.nodes_visited).sum::<u64>(),
+            r.counters.nodes_visited,
+        );
+        assert!(
+            tiles < all && tiles > all * 9 / 10,
+            "{name}: {tiles} of {all}"
+        );
+        assert!(per.iter().filter(|c| c.nodes_visited > 0).count() > 1);
+    }
+}

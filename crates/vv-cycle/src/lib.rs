@@ -360,10 +360,10 @@ pub fn run_sampled(
 }
 
 /// The cycle model on some tiles of the frame alone: `tiles[t]` (raster order, tiles of
-/// `cycle.tile_size`) says whether tile t is simulated; the others belong to no pipeline
-/// (never traversed, their pixels count as done and stay background; their pipeline
-/// resolves only the simulated ones). The estimate of `vvsim run --sample` is built on such
-/// runs (`docs/PERFORMANCE.md`, "Sampled runs"). With every tile set it is [`run`]. The
+/// `cycle.tile_size`) says whether tile t is simulated. The nodes above tile size are walked
+/// as in the full frame; below it only the simulated tiles' nodes are made, and their
+/// pipeline resolves only them (the others stay background). The estimate of `vvsim run
+/// --sample` is built on such runs (`docs/PERFORMANCE.md`, "Fast modes"). With every tile set it is [`run`]. The
 /// dynamic mapping hands out every tile and is not supported (`vvsim run` refuses it).
 pub fn run_tiles<'s>(setup: &'s Setup<'_>, tiles: &'s [bool]) -> Result<CycleRun, SimError> {
     run_wired(setup, &mut [], None, Some(tiles))

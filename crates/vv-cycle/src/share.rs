@@ -161,21 +161,23 @@ mod tests {
             current: None,
             sample: Some(&mask),
         };
-        assert!(owns(s, 0, 0, 64, 64, 64), "the root holds a sampled tile");
+        assert!(owns(s, 0, 0, 64, 64, 64));
         assert!(owns(s, 16, 0, 16, 64, 64));
         assert!(owns(s, 40, 20, 1, 64, 64), "a pixel of tile 6");
-        assert!(!owns(s, 0, 0, 16, 64, 64));
+        assert!(!owns(s, 0, 0, 16, 64, 64), "tile 0 is not sampled");
+        assert!(!owns(s, 33, 33, 1, 64, 64));
         assert!(
-            !owns(s, 32, 32, 32, 64, 64),
-            "no sampled tile in that quarter"
+            owns(s, 32, 32, 32, 64, 64),
+            "above tile size the tree is walked as without a sample"
         );
         let two = |index| Share {
             count: 2,
             index,
             ..s
         };
-        // Tile 1 is (1, 0): pipeline 1 of 2 under the diagonal mapping; tile 6 is (2, 1): 1.
-        assert!(!owns(two(0), 0, 0, 64, 64, 64));
-        assert!(owns(two(1), 0, 0, 64, 64, 64));
+        // Tile 1 is (1, 0): pipeline 1 of 2 under the diagonal mapping, tile 0 pipeline 0.
+        assert!(!owns(two(0), 16, 0, 16, 64, 64));
+        assert!(owns(two(1), 16, 0, 16, 64, 64));
+        assert!(!owns(two(1), 0, 0, 16, 64, 64));
     }
 }

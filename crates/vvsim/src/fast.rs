@@ -11,23 +11,24 @@
 //!   random groups (below).
 //!
 //! What "the cycles of a tile" means here: the cycle model is run on a set S of tiles alone
-//! (`vv_cycle::run_tiles`: the other tiles belong to no pipeline, so they are never traversed
-//! and never resolved). Its cycles C(S) are those of the same pipelined machine streaming
-//! only S, with the fills, drains, overlaps, shared-memory contention and pipeline imbalance
-//! of such a stream. C(∅), the run with no tile, is the fixed part (setup, the end of frame).
+//! (`vv_cycle::run_tiles`: the tree above tile size is walked as in the full frame, below it
+//! only S is made and resolved). Its cycles C(S) are those of the same pipelined machine
+//! streaming only S, with the fills, drains and overlaps of such a stream. C(∅), the run with
+//! no tile, is the fixed part (setup, the top of the tree, the end of frame).
 //! The tile-dependent part C(S) − C(∅) is taken as proportional to the work x(S) of S, with
 //! the ratio estimated from the sample: Ĉ = C(∅) + (C(S) − C(∅)) · X / x(S), X the work of
 //! every tile (known from the bit-true model). The same for every unit's busy cycles, each
 //! with its own auxiliary work (the unit's per-tile bound, its pipeline's tiles only).
 //!
-//! The sample: tiles sorted by (pipeline, work) are cut into H strata of equal size; from
+//! The sample: per pipeline, tiles sorted by work are cut into H strata of equal size; from
 //! each stratum G tiles are drawn without replacement (SplitMix64 from the seed, a fixed
-//! order: no hash-map order), the j-th into group j. Each of the G groups is then a small
-//! stratified sample of its own, and is simulated in its own run (G + 1 cycle-model runs in
-//! all, each on a fraction of about FRACTION ÷ G of the frame). The estimate is the mean of
-//! the G groups' ratio estimates; its variance the groups' spread (the random-group method,
-//! Wolter, *Introduction to Variance Estimation*, ch. 2) times the finite-population
-//! correction; the interval uses Student's t with G − 1 degrees of freedom.
+//! order: no hash-map order), the j-th into group j. Each group is then a small stratified
+//! sample of its own, simulated in its own run (G + 1 cycle-model runs per pipeline's
+//! groups and the empty run). The ratio is pooled over the groups; its variance is the
+//! linearised random-group one (Wolter, *Introduction to Variance Estimation*, ch. 2) times
+//! the finite-population correction; the interval uses Student's t with G − 1 degrees of
+//! freedom. With several pipelines the frame is the slowest pipeline's estimate, each at
+//! 1 − 0.05 ÷ P (Bonferroni).
 
 use crate::estimate::{unit_bounds, BoundEstimate};
 use crate::io::write_atomic;
@@ -471,7 +472,7 @@ pub(crate) fn sampled(
     };
     let mut units = BTreeMap::new();
     // Each pipeline's tiles are sampled on their own, so every group's run is one
-    // pipeline's (docs/PERFORMANCE.md, "Several pipelines").
+    // pipeline's (docs/PERFORMANCE.md, "Fast modes").
     let pipes = c.pipelines.max(1);
     let mut strata = 0;
     let mut groups: Vec<(u32, Vec<usize>)> = Vec::new();
