@@ -860,7 +860,7 @@ mod tests {
             assert!((t_quantile(0.975, df) - want).abs() < 2e-3, "df {df}");
         }
         // Bonferroni over 4 pipelines: 1 − 0.0125 / 2, three degrees of freedom.
-        assert!((t_quantile(0.99375, 3) - 5.841).abs() < 5e-3);
+        assert!((t_quantile(0.99375, 3) - 5.392).abs() < 5e-3);
     }
 
     #[test]
