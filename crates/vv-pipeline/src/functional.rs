@@ -1037,9 +1037,44 @@ pub fn render_observed<O: EventSink>(
     arch: &ArchConfig,
     observer: &mut O,
 ) -> Result<Render, FxError> {
+    Ok(render_tiled(scene, arch, observer, None)?.0)
+}
+
+/// [`render`], with the work also split by screen tile (`cycle.tile_size`, raster order):
+/// element t holds the counters of the nodes of at most tile size inside tile t (and of
+/// their leaves); the nodes above tile size, shared by several tiles, are in none of them, so
+/// the elements add up to `counters` minus that top of the tree. The same traversal, image
+/// and totals as [`render`]; `vvsim run --sample` stratifies tiles by this work.
+pub fn render_per_tile(
+    scene: &Scene,
+    arch: &ArchConfig,
+) -> Result<(Render, Vec<Counters>), FxError> {
+    let (r, tiles) = render_tiled(
+        scene,
+        arch,
+        &mut vv_fixed::NoCount,
+        Some(arch.cycle.tile_size),
+    )?;
+    Ok((r, tiles.unwrap_or_default()))
+}
+
+fn render_tiled<O: EventSink>(
+    scene: &Scene,
+    arch: &ArchConfig,
+    observer: &mut O,
+    tile: Option<u32>,
+) -> Result<(Render, Option<Vec<Counters>>), FxError> {
     let mut reg = DatapathRegistry::new();
     let setup = Setup::new(scene, arch, &mut reg)?;
     let n = setup.pixels();
+    let tiles = tile.map(|size| {
+        let count = setup.width.div_ceil(size) * setup.height.div_ceil(size);
+        PerTile {
+            size,
+            per: vec![Counters::default(); count as usize],
+            inside: false,
+        }
+    });
     let mut f = Functional {
         px: vec![setup.pixel_state(); n],
         done: vec![false; n],
@@ -1051,6 +1086,7 @@ pub fn render_observed<O: EventSink>(
         leaves: Vec::with_capacity(2),
         reg: (reg, observer),
         setup: &setup,
+        tiles,
     };
     let root = setup.root(&mut f.reg);
     f.run(root);
@@ -1058,11 +1094,28 @@ pub fn render_observed<O: EventSink>(
     for i in 0..n {
         image.rgb[i] = setup.resolve(&f.px[i], &mut f.reg);
     }
-    Ok(Render {
-        image,
-        counters: f.n,
-        fixed_point: f.reg.0.report(),
-    })
+    let mut counters = f.n;
+    let per = f.tiles.map(|t| t.per);
+    for c in per.iter().flatten() {
+        counters += c;
+    }
+    Ok((
+        Render {
+            image,
+            counters,
+            fixed_point: f.reg.0.report(),
+        },
+        per,
+    ))
+}
+
+/// The per-tile split of [`render_per_tile`]: while a node of at most tile size is visited,
+/// the traversal counts into its tile's counters.
+struct PerTile {
+    size: u32,
+    per: Vec<Counters>,
+    /// Inside a tile's subtree (its counters are swapped in).
+    inside: bool,
 }
 
 /// The functional model's state: the accumulator's pixels and the done-tree.
@@ -1081,6 +1134,7 @@ struct Functional<'s, 'a, O: EventSink> {
     /// Scratch buffers reused by every expansion.
     children: Vec<Node>,
     leaves: Vec<Leaf>,
+    tiles: Option<PerTile>,
 }
 
 impl<O: EventSink> Functional<'_, '_, O> {
@@ -1089,11 +1143,37 @@ impl<O: EventSink> Functional<'_, '_, O> {
     /// everything below it before the next.
     fn run(&mut self, root: Node) {
         self.stack.push(root);
-        while let Some(node) = self.stack.pop() {
+        self.drain(0);
+    }
+
+    /// Visits the stack's nodes above `base` and everything below them. With a per-tile
+    /// split, a node of at most tile size is the top of its tile's subtree: that whole
+    /// subtree is walked (one nested drain) with the tile's counters swapped in.
+    fn drain(&mut self, base: usize) {
+        while self.stack.len() > base {
+            let node = self.stack.pop().expect("above base");
+            let tile = self
+                .tiles
+                .as_mut()
+                .filter(|t| !t.inside && node.size <= t.size)
+                .map(|t| {
+                    let tiles_x = self.setup.width.div_ceil(t.size);
+                    let k = ((node.y0 / t.size) * tiles_x + node.x0 / t.size) as usize;
+                    t.inside = true;
+                    std::mem::swap(&mut self.n, &mut t.per[k]);
+                    k
+                });
+            let below = self.stack.len();
             self.visit(node);
             // Front child on top.
             while let Some(c) = self.children.pop() {
                 self.stack.push(c);
+            }
+            if let Some(k) = tile {
+                self.drain(below);
+                let t = self.tiles.as_mut().expect("still split");
+                std::mem::swap(&mut self.n, &mut t.per[k]);
+                t.inside = false;
             }
         }
     }
