@@ -158,11 +158,13 @@ pub fn estimate(arch: &ArchConfig) -> Area {
     inv.add("bounds", 12.0, bits(&d.bounds));
     inv.mul("pert", 3.0, pw, pw);
     inv.add("pert_align", 2.0, bits(&d.pert_align));
-    // Its w unit: the w row held in 4 registers; g over the node (3 multipliers of the w row
+    // Its w unit, one per pipeline (it runs once per node, not per lane): the w row held in
+    // 4 registers; g over the node (3 multipliers of the w row
     // by the node's box coordinates, priced at w_row × w_row, and 4 adders); w⁴ at both
     // ends (a divider priced as one multiplier and two squarings each: 6 multipliers of
     // w4); fᵢ·w⁴ at both ends (2 multipliers pert_factor × w4).
     let (wr, w4w, pf) = (bits(&d.w_row), bits(&d.w4), bits(&d.pert_factor));
+    inv.rep = p;
     inv.reg("w_row", 4.0 * wr);
     inv.mul("w_row", 3.0, wr, wr);
     inv.add("w_row", 4.0, wr);
@@ -327,14 +329,14 @@ mod tests {
         };
         let e = estimate(&a);
         // Evaluator: 4 lanes × (12 × 38 bounds adder bits + 3 × 16 × 16 multiplier bit
-        // products + 2 × 38 pert_align adder bits + the w unit: 4 × 32 w_row register bits,
-        // 3 × 32 × 32 + 4 × 32 w_row, 6 × 24 × 24 w4, 2 × 16 × 24 pert_factor).
+        // products + 2 × 38 pert_align adder bits) + one w unit: 4 × 32 w_row register bits,
+        // 3 × 32 × 32 + 4 × 32 w_row, 6 × 24 × 24 w4, 2 × 16 × 24 pert_factor.
         let w_unit = 4.0 * 32.0 + 3.0 * 1024.0 + 4.0 * 32.0 + 6.0 * 576.0 + 2.0 * 384.0;
         assert_eq!(
             e.breakdown["evaluator"],
-            4.0 * (12.0 * 38.0 + 3.0 * 256.0 + 2.0 * 38.0 + w_unit) / 1000.0
+            (4.0 * (12.0 * 38.0 + 3.0 * 256.0 + 2.0 * 38.0) + w_unit) / 1000.0
         );
-        assert_eq!(e.datapaths["w4"], 4.0 * 6.0 * 576.0 / 1000.0);
+        assert_eq!(e.datapaths["w4"], 6.0 * 576.0 / 1000.0);
         // The polar converter: 18 iterations × (4 × 40 sph_vec + 2 × 25 sph_angle adder bits)
         // and 2 multipliers 40 × 40; the table 18 × 25 ROM bits.
         assert_eq!(
