@@ -898,34 +898,6 @@ impl<'a> Setup<'a> {
         (mid, len)
     }
 
-    /// The texture reads of a segment: for each textured medium, the texture and the
-    /// address words (coordinates, LOD) its filter reads at. The texture unit's datapath and
-    /// its texel cache both take their addresses from here.
-    pub fn texture_reads<S: EventSink>(
-        &self,
-        leaf: &Leaf,
-        sink: &mut S,
-        mut f: impl FnMut(usize, [i128; 3], i128),
-    ) {
-        let Leaf::Segment {
-            pixel,
-            x,
-            y,
-            z2a,
-            z2b,
-            media,
-        } = *leaf
-        else {
-            return;
-        };
-        let (mid, len) = self.segment_depths(pixel, z2a, z2b, sink);
-        for t in self.textures_of(media) {
-            let tex = &self.scene.textures[t];
-            let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
-            f(t, uvw, lod);
-        }
-    }
-
     /// The texture unit's step: segment length (eq. 4), each medium's σ and colour with its
     /// texture read once at the LOD of that length, and their density-weighted mix. None
     /// when the media have no density there.
@@ -934,8 +906,7 @@ impl<'a> Setup<'a> {
     }
 
     /// [`Setup::sample_media`], also handing each texture read's texture and address words
-    /// (coordinates, LOD) to `f`, in the order of [`Setup::texture_reads`] and equal to
-    /// them: the texture unit takes its texel cache's addresses from here instead of
+    /// (coordinates, LOD) to `f` as the filter uses them: the texture unit takes its texel cache's addresses from here instead of
     /// computing them a second time.
     pub fn sample_media_reads<S: EventSink>(
         &self,

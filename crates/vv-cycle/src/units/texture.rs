@@ -4,8 +4,8 @@
 //! The values come from the texture datapath (`Setup::sample_media`, the same step the
 //! functional model runs); the cache and memory only decide *when* an item may leave. Which
 //! texels a read touches comes from the same coordinate and LOD words the filter uses
-//! (`Setup::sample_media_reads` hands them over as it computes them, `Setup::texture_reads`
-//! gives the same words, `datapath::texture::for_each_tap`), so the lines fetched are the
+//! (`Setup::sample_media_reads` hands them over as it computes them,
+//! `datapath::texture::for_each_tap`), so the lines fetched are the
 //! lines the filter reads.
 //!
 //! Cost model: a textured item occupies the address/filter stage for max(⌈taps /
