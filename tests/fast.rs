@@ -100,7 +100,13 @@ fn bound_and_sample_say_they_are_estimates_and_bracket_the_truth() {
     assert_eq!(s["sample"]["tiles"], 16);
     assert_eq!(s["sample"]["tiles_sampled"], 8);
     assert_eq!(s["sample"]["census"], false);
-    assert_eq!(s["sample"]["runs"], 5, "4 groups and the empty run");
+    assert_eq!(s["sample"]["strata"], 4, "8 tiles: 4 strata of two");
+    assert_eq!(
+        s["sample"]["runs"], 10,
+        "the empty run, 8 tiles alone and the 8 together"
+    );
+    assert_eq!(s["sample"]["tile_cycles"].as_array().unwrap().len(), 8);
+    assert!(f(&s["sample"]["degrees_of_freedom"]) >= 1.0);
     for (name, u) in s["units"].as_object().unwrap() {
         let b = &u["busy"];
         assert!(
@@ -119,11 +125,11 @@ fn bound_and_sample_say_they_are_estimates_and_bracket_the_truth() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let s2 = json(&d.join("s2/report.json"));
     assert_eq!(s2["cycles"], s["cycles"]);
-    assert_eq!(s2["sample"]["group_tiles"], s["sample"]["group_tiles"]);
+    assert_eq!(s2["sample"]["sampled_tiles"], s["sample"]["sampled_tiles"]);
     let o = run(&d.join("s3"), &["--sample", "0.5", "--seed", "8"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let s3 = json(&d.join("s3/report.json"));
-    assert_ne!(s3["sample"]["group_tiles"], s["sample"]["group_tiles"]);
+    assert_ne!(s3["sample"]["sampled_tiles"], s["sample"]["sampled_tiles"]);
 
     // A fraction that takes every tile is a census: the cycle model's own figure.
     let o = run(&d.join("all"), &["--sample", "1"]);
@@ -191,10 +197,10 @@ fn bad_fast_mode_flags_exit_2_with_one_line() {
 }
 
 /// The validation of docs/PERFORMANCE.md, "Fast modes": every shipped scene × architecture
-/// at 64² (16 tiles), fractions 0.25 and 0.5, seeds 1..=3 (one `vvsim accuracy` per
-/// architecture, each under the run time limit). At 64² a sample has 2 to 4 groups, and the
-/// measured share of intervals holding the true cycles is 92–94 %, short of 95 %: the test
-/// holds it to the documented 90 %.
+/// at 64² (16 tiles), fractions 0.05 (six tiles, the fewest) and 0.5 (eight), seeds 1..=2
+/// (one `vvsim accuracy` per architecture, each under the run time limit). The measured
+/// share of frame intervals holding the true cycles is 93 % at 64² (5 seeds), short of 95 %:
+/// the test holds it to 90 %; the units' busy intervals held in 98 %: held to 95 %.
 #[test]
 fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     let d = tmpdir("fast-accuracy");
@@ -212,9 +218,9 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
                 "--size",
                 "64",
                 "--seeds",
-                "3",
+                "2",
                 "--fractions",
-                "0.25,0.5",
+                "0.05,0.5",
                 "--out",
                 &out,
             ]
@@ -232,7 +238,7 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
             "labelled points"
         );
     }
-    assert_eq!(trials.len(), scenes.len() * archs.len() * (2 + 2 * 3));
+    assert_eq!(trials.len(), scenes.len() * archs.len() * (2 + 2 * 2));
     let sampled: Vec<&Value> = trials.iter().filter(|t| t["mode"] == "sample").collect();
     let held = sampled.iter().filter(|t| t["covered"] == true).count();
     let share = held as f64 / sampled.len() as f64;
@@ -240,6 +246,16 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
         share >= 0.90,
         "the 95 % interval held the true cycles in {held} of {} trials",
         sampled.len()
+    );
+    let (uc, ut) = sampled
+        .iter()
+        .filter_map(|t| t["units_covered"].as_array())
+        .fold((0, 0), |a, v| {
+            (a.0 + v[0].as_u64().unwrap(), a.1 + v[1].as_u64().unwrap())
+        });
+    assert!(
+        ut > 0 && uc as f64 >= 0.95 * ut as f64,
+        "units' intervals held {uc} of {ut}"
     );
     for t in trials.iter().filter(|t| t["mode"] == "bound") {
         assert!(

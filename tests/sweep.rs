@@ -524,3 +524,91 @@ fn the_shipped_sweeps_are_valid_and_quick_runs() {
     assert!(md.contains("plots/area-vs-cycles.svg"), "{md}");
     assert!(out.join("sweep.ron").is_file() && out.join("points").is_dir());
 }
+
+/// `configs/sweeps/fastmodes.ron` (a `mode` axis: full, bound, sampled) is valid, and a small
+/// copy of it (one scene, 64×64) runs: the full point is the cycle model's, the bound is below
+/// it, the sampled points are estimates with an interval, and the table holds their numbers.
+#[test]
+fn the_fast_modes_sweep_runs_full_bound_and_sampled_points() {
+    let dir = root().join("configs/sweeps");
+    let shipped = dir.join("fastmodes.ron");
+    let listed = run_ok(&["sweep", shipped.to_str().unwrap(), "--list"]);
+    assert_eq!(listed.lines().count(), 18, "{listed}");
+    let src = std::fs::read_to_string(&shipped).unwrap();
+    let configs = root().join("configs").display().to_string();
+    let small = src
+        .replace("width: 128", "width: 64")
+        .replace("height: 128", "height: 64")
+        .replace(", \"../scenes/fog.ron\", \"../scenes/quadrics.ron\"", "")
+        .replace("\"../", &format!("\"{configs}/"));
+    assert_ne!(small, src);
+    let d = tmpdir("sweep-fastmodes");
+    let file = d.join("fast.ron");
+    std::fs::write(&file, &small).unwrap();
+    let out = d.join("out");
+    run_ok(&[
+        "sweep",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--jobs",
+        "2",
+    ]);
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7, "{csv}");
+    let head = cells(csv.lines().next().unwrap());
+    let col = |n: &str| head.iter().position(|h| h == n).unwrap();
+    let rows: Vec<Vec<String>> = csv.lines().skip(1).map(cells).collect();
+    let row = |mode: &str| rows.iter().find(|r| r[col("mode")] == mode).unwrap();
+    let num = |r: &Vec<String>, c: &str| -> f64 { r[col(c)].parse().unwrap() };
+    let truth = num(row("full"), "cycles");
+    assert!(truth > 0.0);
+    assert!(
+        row("full")[col("cycles.low")].is_empty(),
+        "a full run has no interval"
+    );
+    let bound = num(row("bound"), "cycles");
+    assert!(bound > 0.0 && bound <= truth, "{bound} {truth}");
+    for m in [
+        "sample 0.05",
+        "sample 0.1",
+        "sample 0.1 seed 2",
+        "sample 0.25",
+    ] {
+        let r = row(m);
+        let (lo, e, hi) = (
+            num(r, "cycles.low"),
+            num(r, "cycles"),
+            num(r, "cycles.high"),
+        );
+        assert!(lo <= e && e <= hi && lo < hi, "{m}: {lo} {e} {hi}");
+        assert!((e / truth - 1.0).abs() < 0.5, "{m}: {e} against {truth}");
+    }
+    // Each point's report is its mode's.
+    let report = |id: &str| -> serde_json::Value {
+        let p = out.join("points").join(id).join("report.json");
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let id_of = |mode: &str| row(mode)[col("id")].clone();
+    assert_eq!(report(&id_of("bound"))["mode"], "estimate-bound");
+    let s = report(&id_of("sample 0.1 seed 2"));
+    assert_eq!(
+        (s["mode"].as_str(), s["sample"]["seed"].as_u64()),
+        (Some("sample"), Some(2))
+    );
+    assert_ne!(
+        s["sample"]["sampled_tiles"],
+        report(&id_of("sample 0.1"))["sample"]["sampled_tiles"],
+        "another seed, other tiles"
+    );
+    // A mode that is not one is refused where it is written.
+    let bad = small.replace("\"sample 0.25\"", "\"sample 2\"");
+    std::fs::write(&file, bad).unwrap();
+    let o = vvsim(&["sweep", file.to_str().unwrap(), "--list"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("axes[1].values[5]") && err.contains("(0, 1]") && !err.contains("panicked"),
+        "{err}"
+    );
+}

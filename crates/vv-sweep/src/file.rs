@@ -209,6 +209,58 @@ pub struct Point {
     pub scene: String,
     pub width: u32,
     pub height: u32,
+    /// How the point's cycles are found (a `mode` axis, [`parse_mode`]): `full` (every
+    /// model, the default, not written in `point.json`), `bound` or `sample F [seed N]`.
+    #[serde(default = "full_mode", skip_serializing_if = "is_full_mode")]
+    pub mode: String,
+}
+
+fn full_mode() -> String {
+    "full".to_string()
+}
+
+fn is_full_mode(m: &String) -> bool {
+    m == "full"
+}
+
+/// How a point's cycles are found: the full cycle model, or a fast mode of `vvsim run`
+/// (docs/PERFORMANCE.md, "Fast modes").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Every model, as `vvsim run`.
+    Full,
+    /// `--estimate bound`.
+    Bound,
+    /// `--sample FRACTION --seed SEED`.
+    Sample { fraction: f64, seed: u64 },
+}
+
+/// A `mode` axis value: `full`, `bound`, `sample F` or `sample F seed N` (F in (0, 1], N a
+/// whole number; the seed defaults to 1).
+pub fn parse_mode(s: &str) -> Result<Mode, String> {
+    let w: Vec<&str> = s.split_whitespace().collect();
+    let want = "`full`, `bound`, `sample F` or `sample F seed N`";
+    match w.as_slice() {
+        ["full"] => Ok(Mode::Full),
+        ["bound"] => Ok(Mode::Bound),
+        ["sample", f, rest @ ..] => {
+            let fraction: f64 = f
+                .parse()
+                .map_err(|_| format!("`{s}`: `{f}` is not a fraction in (0, 1]"))?;
+            if !(fraction.is_finite() && fraction > 0.0 && fraction <= 1.0) {
+                return Err(format!("`{s}`: the fraction must be in (0, 1]"));
+            }
+            let seed = match rest {
+                [] => 1,
+                ["seed", n] => n
+                    .parse()
+                    .map_err(|_| format!("`{s}`: the seed `{n}` is not a whole number"))?,
+                _ => return Err(format!("`{s}`: expected {want}")),
+            };
+            Ok(Mode::Sample { fraction, seed })
+        }
+        _ => Err(format!("`{s}`: a mode is {want}")),
+    }
 }
 
 /// A loaded, validated sweep: the file, its base architecture and its points.
@@ -269,7 +321,7 @@ pub fn default_name(path: &str) -> String {
 }
 
 /// Pseudo-paths that are not architecture fields.
-pub const SPECIAL_PATHS: [&str; 4] = ["scene", "width", "height", "size"];
+pub const SPECIAL_PATHS: [&str; 5] = ["scene", "width", "height", "size", "mode"];
 
 impl Sweep {
     /// Reads, parses and validates a sweep file.
@@ -519,6 +571,9 @@ fn build(src: &str, path: &Path, here: &Path, file: SweepFile) -> Result<Sweep, 
                     Ok(n) if n >= 1 && n <= max => {}
                     _ => return Err(invalid(vat, format!("`{v}`: a size in 1..={max}")).into()),
                 },
+                "mode" => {
+                    parse_mode(v).map_err(|m| invalid(vat, m))?;
+                }
                 p => {
                     let o = Override::parse(&format!("{p}={v}"))
                         .map_err(|e| invalid(vat.clone(), e.msg))?;
@@ -662,6 +717,7 @@ fn build(src: &str, path: &Path, here: &Path, file: SweepFile) -> Result<Sweep, 
             scene: b.scene.clone(),
             width: b.width,
             height: b.height,
+            mode: full_mode(),
         };
         for (i, a) in file.axes.iter().enumerate() {
             let v = &texts[i][pick[i]];
@@ -685,6 +741,10 @@ fn build(src: &str, path: &Path, here: &Path, file: SweepFile) -> Result<Sweep, 
                     p.width = v.parse().unwrap_or(p.width);
                     p.height = p.width;
                     v.clone()
+                }
+                "mode" => {
+                    p.mode = v.split_whitespace().collect::<Vec<_>>().join(" ");
+                    p.mode.clone()
                 }
                 path => {
                     p.sets.push(format!("{path}={v}"));

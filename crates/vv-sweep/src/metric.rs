@@ -29,10 +29,15 @@ fn walk<'a>(v: &'a Value, segs: &[&str]) -> Option<&'a Value> {
 
 /// A metric's value as a number for the Pareto front and plots: numbers as they are,
 /// booleans 0/1, `null` as +∞ (the only null numbers of a report are `psnr_db` of equal
-/// images, which is infinite); strings and missing values are `None`.
+/// images, which is infinite); an estimated figure of a fast-mode point (`{estimate, low,
+/// high}`, docs/REPORTS.md, "Fast modes") as its `estimate`; strings and missing values are
+/// `None`.
 pub fn as_number(v: Option<&Value>) -> Option<f64> {
     match v? {
         Value::Number(n) => n.as_f64(),
+        Value::Object(m) if m.contains_key("low") && m.contains_key("high") => {
+            m.get("estimate").and_then(Value::as_f64)
+        }
         Value::Bool(b) => Some(*b as u8 as f64),
         Value::Null => Some(f64::INFINITY),
         _ => None,
@@ -69,5 +74,8 @@ mod tests {
             Some(f64::INFINITY)
         );
         assert_eq!(as_number(lookup(&r, "units")), None);
+        let fast = json!({"cycles": {"estimate": 12.5, "low": 10.0, "high": null}});
+        assert_eq!(as_number(lookup(&fast, "cycles")), Some(12.5));
+        assert_eq!(as_number(lookup(&fast, "cycles.low")), Some(10.0));
     }
 }

@@ -110,6 +110,7 @@ pub fn candidate_points(
                 scene: g.scene.clone(),
                 width: g.width,
                 height: g.height,
+                mode: g.mode.clone(),
             }
         })
         .collect()

@@ -124,6 +124,10 @@ impl Table {
         c.extend(r.metrics.iter().map(|(_, v)| match v {
             Value::Null => String::new(),
             Value::String(s) => s.clone(),
+            // A fast-mode point's estimated figure: its estimate (`low`, `high` by path).
+            Value::Object(_) if as_number(Some(v)).is_some() => {
+                as_number(Some(v)).map_or(String::new(), |x| x.to_string())
+            }
             v => v.to_string(),
         }));
         c.push(r.wall_s.map(|s| format!("{s:.3}")).unwrap_or_default());
@@ -196,6 +200,7 @@ mod tests {
             scene: "s.ron".into(),
             width: 8,
             height: 8,
+            mode: "full".into(),
         }
     }
 

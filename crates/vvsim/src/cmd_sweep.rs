@@ -17,7 +17,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 use vv_scene::{Frame, Seg};
-use vv_sweep::file::Sweep;
+use vv_sweep::file::{Mode, Sweep};
 use vv_sweep::manifest::{differences, Manifest, MANIFEST};
 use vv_sweep::plot::{self, Plot, Pt};
 use vv_sweep::search::SearchResult;
@@ -226,6 +226,10 @@ fn run_point(ctx: &Ctx<'_>, p: &Point) -> Result<Outcome, Fail> {
     }
     write_atomic(&d.join("point.json"), &serde_json::to_string_pretty(p)?)?;
     let s = ctx.sweep;
+    let mode = vv_sweep::file::parse_mode(&p.mode).map_err(fail)?;
+    if mode != Mode::Full {
+        return run_fast_point(ctx, p, &d, mode);
+    }
     let result = (|| -> Result<Simulated, Fail> {
         let arch = s
             .base_arch
@@ -290,6 +294,90 @@ fn run_point(ctx: &Ctx<'_>, p: &Point) -> Result<Outcome, Fail> {
         Err(f) => {
             let msg = f.msg.lines().collect::<Vec<_>>().join(" ");
             failure(f.code, &msg)?;
+            Ok(Outcome {
+                point: p.clone(),
+                report: None,
+                exit_code: f.code,
+                message: msg,
+            })
+        }
+    }
+}
+
+/// A point's architecture (every override applied), scene (at the point's size) and the
+/// scene's path.
+fn point_inputs(
+    s: &Sweep,
+    p: &Point,
+) -> Result<(vv_pipeline::ArchConfig, vv_scene::Scene, PathBuf), Fail> {
+    let arch = s
+        .base_arch
+        .with_overrides(&p.sets[s.file.base.set.len()..])?;
+    let path = s.resolve(&p.scene);
+    let text = vv_scene::input::read_text(&path)?;
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let scene = vv_scene::Scene::parse(
+        &text,
+        &path.display().to_string(),
+        &base,
+        Some((p.width, p.height)),
+    )?;
+    Ok((arch, scene, path))
+}
+
+/// A point of a `mode` axis other than `full`: the fast mode of `vvsim run` (`bound` or
+/// `sample F [seed N]`; no truth, golden or cycle image), its `report.json` that of
+/// `vvsim run --estimate`/`--sample`, `thumb.png` from the bit-true image.
+fn run_fast_point(ctx: &Ctx<'_>, p: &Point, d: &Path, mode: Mode) -> Result<Outcome, Fail> {
+    let s = ctx.sweep;
+    let args = match mode {
+        Mode::Sample { fraction, seed } => crate::fast::FastArgs {
+            estimate: None,
+            sample: Some(fraction),
+            seed: Some(seed),
+        },
+        _ => crate::fast::FastArgs {
+            estimate: Some(crate::fast::EstimateKind::Bound),
+            sample: None,
+            seed: None,
+        },
+    };
+    let result = (|| -> Result<(crate::fast::FastRun, String), Fail> {
+        let (arch, scene, path) = point_inputs(s, p)?;
+        let config = crate::simulate::config_ron(&scene, &arch, &p.sets)?;
+        let run = crate::fast::run_fast(
+            &args,
+            &scene,
+            path.display().to_string(),
+            &arch,
+            s.arch_name.clone(),
+            &p.sets,
+        )?;
+        Ok((run, config))
+    })();
+    match result {
+        Ok((run, config)) => {
+            write_atomic(&d.join("config.ron"), &config)?;
+            thumbnail(&run.fixed).write_png(&d.join("thumb.png"))?;
+            if s.file.base.images {
+                run.fixed.write_png(&d.join("fixed.png"))?;
+            }
+            let report = serde_json::to_value(&run.report)?;
+            write_atomic(
+                &d.join("report.json"),
+                &serde_json::to_string_pretty(&report)?,
+            )?;
+            Ok(Outcome {
+                point: p.clone(),
+                report: Some(report),
+                exit_code: 0,
+                message: String::new(),
+            })
+        }
+        Err(f) => {
+            let msg = f.msg.lines().collect::<Vec<_>>().join(" ");
+            let j = serde_json::json!({"id": p.id, "exit_code": f.code, "message": msg});
+            write_atomic(&d.join("failure.json"), &serde_json::to_string_pretty(&j)?)?;
             Ok(Outcome {
                 point: p.clone(),
                 report: None,

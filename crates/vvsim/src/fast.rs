@@ -168,26 +168,36 @@ pub(crate) struct SampleInfo {
     /// Screen tiles of the frame and their side in pixels.
     pub(crate) tiles: usize,
     pub(crate) tile_size: u32,
-    /// Tiles simulated (strata × groups; all of them in a census).
+    /// Tiles simulated, each in its own run (every tile in a census).
     pub(crate) tiles_sampled: usize,
+    /// Strata, summed over pipelines (two tiles drawn from each, three from a pipeline's
+    /// last when its sample is odd).
     pub(crate) strata: usize,
-    /// Random groups, each simulated in its own run.
-    pub(crate) groups: usize,
     /// Every tile was sampled: one ordinary cycle-model run, the figures are exact.
     pub(crate) census: bool,
     /// Confidence level of the intervals.
     pub(crate) confidence: f64,
-    /// Cycle-model runs made (the groups and the empty run; 1 in a census).
+    /// Cycle-model runs made: the run with no tile, one per sampled tile and one per
+    /// pipeline of its sampled tiles together (1 in a census).
     pub(crate) runs: usize,
     /// Cycles simulated over all those runs.
     pub(crate) simulated_cycles: u64,
-    /// The sampled tiles of each group (raster indices).
-    pub(crate) group_tiles: Vec<Vec<usize>>,
-    /// Cycles of the run with no tile (the fixed part), and of each group's run.
+    /// The sampled tiles (raster indices), stratum by stratum.
+    pub(crate) sampled_tiles: Vec<usize>,
+    /// Cycles of the run with no tile (the fixed part).
     pub(crate) empty_cycles: u64,
-    pub(crate) group_cycles: Vec<u64>,
-    /// The auxiliary work of the frame's cycles: each group's, and every tile's together.
-    pub(crate) group_work: Vec<u64>,
+    /// Cycles of each sampled tile's own run (in `sampled_tiles` order).
+    pub(crate) tile_cycles: Vec<u64>,
+    /// The auxiliary work of the frame's figure of each sampled tile.
+    pub(crate) tile_work: Vec<u64>,
+    /// Cycles of each pipeline's sampled tiles run together.
+    pub(crate) union_cycles: Vec<u64>,
+    /// The measured one-off cycles k of a run with tiles (the largest over pipelines).
+    pub(crate) one_off_cycles: f64,
+    /// The effective (Satterthwaite) degrees of freedom of the frame's interval (the
+    /// fewest over pipelines).
+    pub(crate) degrees_of_freedom: f64,
+    /// The auxiliary work of the frame's figure over every tile (X).
     pub(crate) total_work: u64,
 }
 
@@ -253,25 +263,99 @@ impl SplitMix64 {
     }
 }
 
-/// Most random groups (runs) of a sample.
-pub(crate) const MAX_GROUPS: usize = 4;
+/// Fewest tiles sampled per pipeline: three strata of two tiles. With fewer, the interval rests
+/// on one or two degrees of freedom and, at 64² (16 tiles), held the truth in only about 83 %
+/// of all possible two-tile samples (docs/PERFORMANCE.md, "Fast modes").
+pub(crate) const MIN_TILES: usize = 6;
 
-/// Student's t distribution function for 1..=3 degrees of freedom (closed forms).
-fn t_cdf(t: f64, df: usize) -> f64 {
-    use std::f64::consts::PI;
-    match df {
-        1 => 0.5 + t.atan() / PI,
-        2 => 0.5 + t / (2.0 * (2.0 + t * t).sqrt()),
-        _ => {
-            let u = t / 3f64.sqrt();
-            0.5 + (u / (1.0 + u * u) + u.atan()) / PI
+/// ln Γ(x) for x > 0 (Lanczos, g = 7, n = 9).
+fn ln_gamma(x: f64) -> f64 {
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + 7.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The continued fraction of the incomplete beta function (Numerical Recipes, `betacf`).
+fn beta_cf(a: f64, b: f64, x: f64) -> f64 {
+    const TINY: f64 = 1e-300;
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 - qab * x / qap;
+    if d.abs() < TINY {
+        d = TINY;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..300 {
+        let m = f64::from(m);
+        let m2 = 2.0 * m;
+        for aa in [
+            m * (b - m) * x / ((qam + m2) * (a + m2)),
+            -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)),
+        ] {
+            d = 1.0 + aa * d;
+            if d.abs() < TINY {
+                d = TINY;
+            }
+            c = 1.0 + aa / c;
+            if c.abs() < TINY {
+                c = TINY;
+            }
+            d = 1.0 / d;
+            h *= d * c;
         }
+        if (d * c - 1.0).abs() < 1e-15 {
+            break;
+        }
+    }
+    h
+}
+
+/// The regularised incomplete beta function I_x(a, b).
+fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let front =
+        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_cf(a, b, x) / a
+    } else {
+        1.0 - front * beta_cf(b, a, 1.0 - x) / b
     }
 }
 
-/// The p-quantile (p > ½) of Student's t with `df` (1..=3) degrees of freedom, by bisection.
-pub(crate) fn t_quantile(p: f64, df: usize) -> f64 {
-    let (mut lo, mut hi) = (0.0, 1e6);
+/// Student's t distribution function (t ≥ 0) for `df` > 0 degrees of freedom, not only
+/// integers (a Satterthwaite df).
+fn t_cdf(t: f64, df: f64) -> f64 {
+    1.0 - 0.5 * beta_inc(0.5 * df, 0.5, df / (df + t * t))
+}
+
+/// The p-quantile (p > ½) of Student's t with `df` > 0 degrees of freedom, by bisection.
+pub(crate) fn t_quantile(p: f64, df: f64) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1e7);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
         if t_cdf(mid, df) < p {
@@ -283,94 +367,135 @@ pub(crate) fn t_quantile(p: f64, df: usize) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// The sample's design (G = ⌊n ÷ 2⌋ within 2..=4 groups of H = ⌊n ÷ G⌋ strata, n the
-/// tiles asked for, at least 2): the tiles of each random group, or None for a census (the fraction
-/// asks for every tile, or the frame has fewer than three tiles). `key[t]` orders tile t
-/// for stratification (pipeline, then work).
-pub(crate) fn design(
-    key: &[(u32, u64)],
-    fraction: f64,
-    seed: u64,
-) -> Option<(usize, Vec<Vec<usize>>)> {
+/// One stratum of a design: how many tiles it has and the ones drawn from it (raster
+/// indices, or indices into the caller's `key`).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct Stratum {
+    pub(crate) size: usize,
+    pub(crate) drawn: Vec<usize>,
+}
+
+/// The sample's design for one pipeline's tiles: m = max(⌈FRACTION · N⌉, MIN_TILES) tiles,
+/// sorted by `key[t]` (pipeline, work) and cut into H = ⌊m ÷ 2⌋ strata of equal size, two
+/// tiles drawn from each without replacement (three from the last when m is odd), SplitMix64
+/// from the seed in a fixed order (the same seed picks the same tiles). None for a census:
+/// m reaches N.
+pub(crate) fn design(key: &[(u32, u64)], fraction: f64, seed: u64) -> Option<Vec<Stratum>> {
     let n = key.len();
-    let target = ((fraction * n as f64).ceil() as usize).max(2);
-    if target >= n {
+    let m = ((fraction * n as f64).ceil() as usize).max(MIN_TILES);
+    if m >= n {
         return None;
     }
-    // At least two tiles per group when there are four or more, so that every group spans
-    // two strata or more (the groups then stay small stratified samples).
-    let g = (target / 2).clamp(2, MAX_GROUPS);
-    let h = target / g;
+    let h = m / 2;
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_key(|&i| (key[i], i));
     let mut rng = SplitMix64(seed);
-    let mut groups = vec![Vec::with_capacity(h); g];
+    let mut strata = Vec::with_capacity(h);
     for s in 0..h {
-        let mut stratum = order[s * n / h..(s + 1) * n / h].to_vec();
-        for (j, group) in groups.iter_mut().enumerate() {
-            let k = j + rng.below(stratum.len() - j);
-            stratum.swap(j, k);
-            group.push(stratum[j]);
+        // n > m, so every stratum has more than two tiles' worth (n ÷ h > 2).
+        let mut st = order[s * n / h..(s + 1) * n / h].to_vec();
+        let take = if s + 1 == h { m - 2 * (h - 1) } else { 2 };
+        for j in 0..take {
+            let k = j + rng.below(st.len() - j);
+            st.swap(j, k);
         }
+        let mut drawn = st[..take].to_vec();
+        drawn.sort_unstable();
+        strata.push(Stratum {
+            size: st.len(),
+            drawn,
+        });
     }
-    for grp in &mut groups {
-        grp.sort_unstable();
-    }
-    Some((h, groups))
+    Some(strata)
 }
 
-/// The ratio estimate of one figure from the empty run's value `q0` and, per group, its
-/// value `q`, its tiles' auxiliary work `x` and tile count `m` (tiles of the figure's
-/// domain: its pipeline's, or all); `big_x`, `big_m` the frame's totals; `f` the sampled
-/// fraction; `alpha` one minus the confidence. The ratio is pooled over every group, R = Σ(q − q0) ÷ Σx, and the estimate is
-/// q0 + R·X; its variance is the linearised random-group one, (1 − f)·(X ÷ Σx)²·G·s², s² the
-/// spread of the group residuals q − q0 − R·x (they add up to zero). Without auxiliary work
-/// (a unit with no work in any sampled tile) the tile count stands in. A group without a
-/// tile of the domain adds nothing; with fewer than two groups left there is no interval.
-pub(crate) fn ratio_estimate(
+/// The estimate of one figure (the frame's cycles of one pipeline, or a unit's busy cycles)
+/// and its effective degrees of freedom.
+///
+/// `q0` is the figure in the run with no tile; `one_off` its measured one-off part k of a
+/// run with tiles (below); `strata` give, per stratum, its size N_h (tiles of the figure's
+/// domain) and, per drawn tile, (y, x): y the tile's own run's figure minus `q0` and
+/// `one_off`, x its auxiliary work; `big_x` the auxiliary work of every tile of the domain;
+/// `alpha` one minus the confidence. The combined ratio estimator of stratified sampling
+/// (Cochran, *Sampling Techniques*, 6.11): R = Σ N_h ȳ_h ÷ Σ N_h x̄_h, estimate
+/// q0 + k + R·X; variance Σ_h N_h²(1 − n_h ÷ N_h)·s²_h ÷ n_h · (X ÷ X̂)², s²_h the spread of
+/// the residuals y − R·x in stratum h; Student's t at the Satterthwaite degrees of freedom
+/// (v² ÷ Σ a_h² ÷ (n_h − 1), a_h the strata's terms; at most Σ (n_h − 1), at least 1).
+/// Without auxiliary work (a unit with no work in the drawn tiles) the tile count stands in.
+/// Without a stratum of two drawn tiles there is no interval.
+pub(crate) fn stratified_estimate(
     q0: f64,
-    groups: &[(f64, f64, f64)],
+    one_off: f64,
+    strata: &[(f64, Vec<(f64, f64)>)],
     big_x: f64,
-    big_m: f64,
-    f: f64,
     alpha: f64,
-) -> Interval {
-    let gs: Vec<(f64, f64, f64)> = groups.iter().copied().filter(|g| g.2 > 0.0).collect();
-    let g = gs.len();
-    if g == 0 {
-        return Interval {
-            estimate: q0,
-            low: None,
-            high: None,
-        };
-    }
-    let sum_x: f64 = gs.iter().map(|g| g.1).sum();
-    let by_work = big_x > 0.0 && sum_x > 0.0;
-    let aux = |grp: &(f64, f64, f64)| if by_work { grp.1 } else { grp.2 };
-    let big_a = if by_work { big_x } else { big_m };
-    let sum_a: f64 = gs.iter().map(aux).sum();
-    let sum_y: f64 = gs.iter().map(|grp| grp.0 - q0).sum();
-    let r = sum_y / sum_a;
-    let estimate = q0 + r * big_a;
-    if g < 2 {
-        return Interval {
-            estimate,
-            low: None,
-            high: None,
-        };
-    }
-    let s2 = gs
+) -> (Interval, f64) {
+    let x_hat: f64 = strata
         .iter()
-        .map(|grp| (grp.0 - q0 - r * aux(grp)).powi(2))
-        .sum::<f64>()
-        / (g - 1) as f64;
-    let se = ((1.0 - f).max(0.0) * (big_a / sum_a).powi(2) * g as f64 * s2).sqrt();
-    let t = t_quantile(1.0 - alpha / 2.0, (g - 1).min(MAX_GROUPS - 1));
-    Interval {
-        estimate,
-        low: Some((estimate - t * se).max(0.0)),
-        high: Some(estimate + t * se),
+        .filter(|(_, o)| !o.is_empty())
+        .map(|(n, o)| n * o.iter().map(|v| v.1).sum::<f64>() / o.len() as f64)
+        .sum();
+    let by_work = big_x > 0.0 && x_hat > 0.0;
+    let aux = |v: &(f64, f64)| if by_work { v.1 } else { 1.0 };
+    let big_a = if by_work {
+        big_x
+    } else {
+        strata.iter().map(|s| s.0).sum()
+    };
+    let mean = |o: &[(f64, f64)], f: &dyn Fn(&(f64, f64)) -> f64| {
+        o.iter().map(f).sum::<f64>() / o.len() as f64
+    };
+    let live = || strata.iter().filter(|(_, o)| !o.is_empty());
+    let a_hat: f64 = live().map(|(n, o)| n * mean(o, &aux)).sum();
+    let y_hat: f64 = live().map(|(n, o)| n * mean(o, &|v| v.0)).sum();
+    if a_hat <= 0.0 {
+        return (
+            Interval {
+                estimate: q0 + one_off.max(0.0),
+                low: None,
+                high: None,
+            },
+            0.0,
+        );
     }
+    let r = y_hat / a_hat;
+    let estimate = (q0 + one_off + r * big_a).max(0.0);
+    let scale = (big_a / a_hat).powi(2);
+    let (mut v, mut den, mut dfmax) = (0.0, 0.0, 0.0);
+    for (n, o) in live().filter(|(_, o)| o.len() >= 2) {
+        let k = o.len() as f64;
+        let e: Vec<f64> = o.iter().map(|p| p.0 - r * aux(p)).collect();
+        let mu = e.iter().sum::<f64>() / k;
+        let s2 = e.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (k - 1.0);
+        let a = n * n * (1.0 - k / n).max(0.0) * s2 / k * scale;
+        v += a;
+        den += a * a / (k - 1.0);
+        dfmax += k - 1.0;
+    }
+    if dfmax == 0.0 {
+        return (
+            Interval {
+                estimate,
+                low: None,
+                high: None,
+            },
+            0.0,
+        );
+    }
+    let df = if den > 0.0 {
+        (v * v / den).clamp(1.0, dfmax)
+    } else {
+        dfmax
+    };
+    let half = t_quantile(1.0 - alpha / 2.0, df) * v.sqrt();
+    (
+        Interval {
+            estimate,
+            low: Some((estimate - half).max(0.0)),
+            high: Some(estimate + half),
+        },
+        df,
+    )
 }
 
 /// What one cycle-model run gives the estimator: its cycles and each unit's busy cycles.
@@ -459,41 +584,44 @@ pub(crate) fn sampled(
         tile_size: ts,
         tiles_sampled: n,
         strata: 1,
-        groups: 1,
         census: true,
         confidence: 0.95,
         runs: 1,
         simulated_cycles: 0,
-        group_tiles: Vec::new(),
+        sampled_tiles: Vec::new(),
         empty_cycles: 0,
-        group_cycles: Vec::new(),
-        group_work: Vec::new(),
+        tile_cycles: Vec::new(),
+        tile_work: Vec::new(),
+        union_cycles: Vec::new(),
+        one_off_cycles: 0.0,
+        degrees_of_freedom: 0.0,
         total_work: frame_x.iter().sum(),
     };
     let mut units = BTreeMap::new();
-    // Each pipeline's tiles are sampled on their own, so every group's run is one
-    // pipeline's (docs/PERFORMANCE.md, "Fast modes").
+    // Each pipeline's tiles are sampled on their own, so every run is one pipeline's
+    // (docs/PERFORMANCE.md, "Fast modes").
     let pipes = c.pipelines.max(1);
-    let mut strata = 0;
-    let mut groups: Vec<(u32, Vec<usize>)> = Vec::new();
+    let mut strata: Vec<(u32, Stratum)> = Vec::new();
     let mut census = false;
     for p in 0..pipes {
         let own: Vec<usize> = (0..n).filter(|&t| pipe_of(t) == p).collect();
         let sub: Vec<(u32, u64)> = own.iter().map(|&t| key[t]).collect();
         let mix = seed ^ u64::from(p).wrapping_mul(0x9e37_79b9_7f4a_7c15);
         match design(&sub, fraction, if p == 0 { seed } else { mix }) {
-            Some((h, gs)) => {
-                strata += h;
-                groups.extend(
-                    gs.into_iter()
-                        .map(|g| (p, g.into_iter().map(|i| own[i]).collect())),
-                );
-            }
+            Some(ss) => strata.extend(ss.into_iter().map(|s| {
+                (
+                    p,
+                    Stratum {
+                        size: s.size,
+                        drawn: s.drawn.into_iter().map(|i| own[i]).collect(),
+                    },
+                )
+            })),
             None if own.is_empty() => {}
             None => census = true,
         }
     }
-    if census || groups.is_empty() {
+    if census || strata.is_empty() {
         let run = vv_cycle::run(setup).map_err(crate::failure::sim_failure)?;
         let o = observe(&run, arch);
         info.simulated_cycles = o.cycles;
@@ -511,96 +639,141 @@ pub(crate) fn sampled(
             info,
         });
     }
-    let empty = vec![false; n];
-    let o0 = observe(
-        &vv_cycle::run_tiles(setup, &empty).map_err(crate::failure::sim_failure)?,
-        arch,
-    );
-    let mut sim = o0.cycles;
-    let mut obs = Vec::with_capacity(groups.len());
-    for (_, g) in &groups {
+    let run_of = |tiles: &mut dyn Iterator<Item = usize>| -> Result<Observed, Fail> {
         let mut mask = vec![false; n];
-        for &t in g {
+        for t in tiles {
             mask[t] = true;
         }
         let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
-        sim += run.cycles;
-        obs.push(observe(&run, arch));
+        Ok(observe(&run, arch))
+    };
+    let o0 = run_of(&mut std::iter::empty())?;
+    let mut sim = o0.cycles;
+    // Every drawn tile alone, then every pipeline's drawn tiles together (the union, which
+    // measures how far tiles run alone do not add up: the one-off part k below).
+    let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
+    let mut single: BTreeMap<usize, Observed> = BTreeMap::new();
+    for &t in &drawn {
+        let o = run_of(&mut std::iter::once(t))?;
+        sim += o.cycles;
+        single.insert(t, o);
     }
-    let sampled: usize = groups.iter().map(|g| g.1.len()).sum();
-    let fr = sampled as f64 / n as f64;
-    // One figure: its auxiliary per tile and domain (`pipe` overrides the unit's), then
-    // the estimate.
+    let mut union: Vec<Option<Observed>> = Vec::with_capacity(pipes as usize);
+    for p in 0..pipes {
+        let mine: Vec<usize> = drawn.iter().copied().filter(|&t| pipe_of(t) == p).collect();
+        if mine.is_empty() {
+            union.push(None);
+            continue;
+        }
+        let o = run_of(&mut mine.into_iter())?;
+        sim += o.cycles;
+        union.push(Some(o));
+    }
+    let sampled = drawn.len();
+    // One figure over the domain `pipe` (None: every pipeline's tiles), with the figure
+    // `q` of a run and its auxiliary work per tile. The one-off part k: the drawn tiles' own
+    // runs add up to n·k + R·x(S), their union to k + R·x(S) (per pipeline), so
+    // k = Σ_p (Σ_{t∈S_p} y_t − y(S_p)) ÷ Σ_p (n_p − 1).
     let figure = |unit: Option<&str>,
                   pipe: Option<u32>,
                   alpha: f64,
-                  q0: u64,
-                  q: &dyn Fn(&Observed) -> u64| {
-        let aux: Vec<(u64, Option<u32>)> = (0..n)
-            .map(|t| {
-                let (x, p) = auxiliary(unit, &per_tile[t], arch, tile_px(t));
-                (x, pipe.or(p))
-            })
+                  q: &dyn Fn(&Observed) -> u64|
+     -> (Interval, f64, f64) {
+        let q0 = q(&o0) as f64;
+        let aux: Vec<u64> = (0..n)
+            .map(|t| auxiliary(unit, &per_tile[t], arch, tile_px(t)).0)
             .collect();
-        let in_domain = |t: usize| aux[t].1.is_none_or(|p| p == pipe_of(t));
-        let (mut big_x, mut big_m) = (0.0, 0.0);
-        for t in (0..n).filter(|&t| in_domain(t)) {
-            big_x += aux[t].0 as f64;
-            big_m += 1.0;
+        let in_domain = |p: u32| pipe.is_none_or(|d| d == p);
+        let big_x: f64 = (0..n)
+            .filter(|&t| in_domain(pipe_of(t)))
+            .map(|t| aux[t] as f64)
+            .sum();
+        let (mut gap, mut dof) = (0.0, 0.0);
+        for (p, u) in union.iter().enumerate() {
+            let Some(u) = u.as_ref().filter(|_| in_domain(p as u32)) else {
+                continue;
+            };
+            let mine: Vec<usize> = drawn
+                .iter()
+                .copied()
+                .filter(|&t| pipe_of(t) == p as u32)
+                .collect();
+            let alone: f64 = mine.iter().map(|t| q(&single[t]) as f64 - q0).sum();
+            gap += alone - (q(u) as f64 - q0);
+            dof += mine.len() as f64 - 1.0;
         }
-        let per_group: Vec<(f64, f64, f64)> = groups
-            .iter()
-            .zip(&obs)
-            .map(|((_, g), o)| {
-                let (mut x, mut m) = (0.0, 0.0);
-                for &t in g.iter().filter(|&&t| in_domain(t)) {
-                    x += aux[t].0 as f64;
-                    m += 1.0;
-                }
-                (q(o) as f64, x, m)
-            })
-            .collect();
-        ratio_estimate(q0 as f64, &per_group, big_x, big_m, fr, alpha)
+        let one_off = if dof > 0.0 { gap / dof } else { 0.0 };
+        let with = |k: f64| {
+            let obs: Vec<(f64, Vec<(f64, f64)>)> = strata
+                .iter()
+                .filter(|(p, _)| in_domain(*p))
+                .map(|(_, s)| {
+                    (
+                        s.size as f64,
+                        s.drawn
+                            .iter()
+                            .map(|t| (q(&single[t]) as f64 - q0 - k, aux[*t] as f64))
+                            .collect(),
+                    )
+                })
+                .collect();
+            stratified_estimate(q0, k, &obs, big_x, alpha)
+        };
+        // Two models of how tiles that run alone add up: exactly (k = 0), or with the
+        // one-off part k measured from the union. Neither holds everywhere (the frame's
+        // cycles add up within about 1 %, a unit's memory traffic pays a cold texel cache
+        // per run), so the estimate is their mean and the interval spans both intervals.
+        let ((a, da), (b, db)) = (with(0.0), with(one_off));
+        let span =
+            |x: Option<f64>, y: Option<f64>, f: fn(f64, f64) -> f64| x.zip(y).map(|(x, y)| f(x, y));
+        let i = Interval {
+            estimate: 0.5 * (a.estimate + b.estimate),
+            low: span(a.low, b.low, f64::min),
+            high: span(a.high, b.high, f64::max),
+        };
+        (i, da.min(db), one_off)
+    };
+    let unit_pipe = |name: &str| {
+        name.split_once('.')
+            .and_then(|(p, _)| p.strip_prefix('p'))
+            .and_then(|p| p.parse::<u32>().ok())
     };
     // The frame: with several pipelines, the slowest pipeline's estimate, and the interval
     // from every pipeline's at 1 − 0.05 ÷ P (Bonferroni: all P hold together at ≥ 95 %).
-    let cycles = if pipes == 1 {
-        figure(None, None, 0.05, o0.cycles, &|o| o.cycles)
-    } else {
-        let per: Vec<Interval> = (0..pipes)
-            .map(|p| {
-                figure(None, Some(p), 0.05 / f64::from(pipes), o0.cycles, &|o| {
-                    o.cycles
-                })
-            })
-            .collect();
-        let max_of =
-            |v: Vec<Option<f64>>| v.into_iter().try_fold(0.0f64, |a, b| b.map(|b| a.max(b)));
-        Interval {
-            estimate: per.iter().map(|i| i.estimate).fold(0.0, f64::max),
-            low: max_of(per.iter().map(|i| i.low).collect()),
-            high: max_of(per.iter().map(|i| i.high).collect()),
-        }
+    let per: Vec<(Interval, f64, f64)> = (0..pipes)
+        .map(|p| {
+            figure(
+                None,
+                (pipes > 1).then_some(p),
+                0.05 / f64::from(pipes),
+                &|o| o.cycles,
+            )
+        })
+        .collect();
+    let max_of = |v: Vec<Option<f64>>| v.into_iter().try_fold(0.0f64, |a, b| b.map(|b| a.max(b)));
+    let cycles = Interval {
+        estimate: per.iter().map(|i| i.0.estimate).fold(0.0, f64::max),
+        low: max_of(per.iter().map(|i| i.0.low).collect()),
+        high: max_of(per.iter().map(|i| i.0.high).collect()),
     };
-    for (k, b0) in &o0.busy {
-        let busy = figure(Some(k), None, 0.05, *b0, &|o| {
+    for k in o0.busy.keys() {
+        let (busy, _, _) = figure(Some(k), unit_pipe(k), 0.05, &|o| {
             o.busy.get(k).copied().unwrap_or(0)
         });
         units.insert(k.clone(), UnitEstimate { busy });
     }
     info.tiles_sampled = sampled;
-    info.strata = strata;
-    info.groups = groups.len();
+    info.strata = strata.len();
     info.census = false;
-    info.runs = groups.len() + 1;
+    info.runs = 1 + sampled + union.iter().flatten().count();
     info.simulated_cycles = sim;
     info.empty_cycles = o0.cycles;
-    info.group_cycles = obs.iter().map(|o| o.cycles).collect();
-    info.group_work = groups
-        .iter()
-        .map(|(_, g)| g.iter().map(|&t| frame_x[t]).sum())
-        .collect();
-    info.group_tiles = groups.into_iter().map(|(_, g)| g).collect();
+    info.tile_cycles = drawn.iter().map(|t| single[t].cycles).collect();
+    info.tile_work = drawn.iter().map(|&t| frame_x[t]).collect();
+    info.union_cycles = union.iter().flatten().map(|o| o.cycles).collect();
+    info.one_off_cycles = per.iter().map(|i| i.2).fold(f64::NEG_INFINITY, f64::max);
+    info.degrees_of_freedom = per.iter().map(|i| i.1).fold(f64::INFINITY, f64::min);
+    info.sampled_tiles = drawn;
     Ok(Sampled {
         cycles,
         units,
@@ -699,7 +872,7 @@ pub(crate) fn run_fast(
     } else {
         let mut r = base(
             "sample",
-            "sampled: the cycle model on a stratified random sample of screen tiles, extrapolated by a ratio estimator on the bit-true model's per-tile work, 95 % confidence intervals from random groups (docs/PERFORMANCE.md, \"Fast modes\")",
+            "sampled: the cycle model on a stratified random sample of screen tiles, extrapolated by a ratio estimator on the bit-true model's per-tile work, 95 % confidence intervals from the sampled tiles' own runs (docs/PERFORMANCE.md, \"Fast modes\")",
         );
         let fraction = f.sample.unwrap_or(1.0);
         let seed = f.seed.unwrap_or(1);
@@ -754,17 +927,17 @@ pub(crate) fn markdown(r: &FastReport) -> String {
         } else {
             let _ = writeln!(
                 m,
-                "Sample: fraction {}, seed {}: {} of {} tiles of {} px in {} strata × {} random groups, {} cycle-model runs ({} cycles simulated); intervals at {:.0} % confidence.\n",
+                "Sample: fraction {}, seed {}: {} of {} tiles of {} px from {} strata, each tile in its own run, {} cycle-model runs ({} cycles simulated); intervals at {:.0} % confidence ({:.1} degrees of freedom).\n",
                 s.fraction,
                 s.seed,
                 s.tiles_sampled,
                 s.tiles,
                 s.tile_size,
                 s.strata,
-                s.groups,
                 s.runs,
                 s.simulated_cycles,
-                s.confidence * 100.0
+                s.confidence * 100.0,
+                s.degrees_of_freedom
             );
         }
     }
@@ -856,59 +1029,80 @@ mod tests {
 
     #[test]
     fn student_t_quantiles_match_the_tables() {
-        for (df, want) in [(1, 12.706), (2, 4.303), (3, 3.182)] {
+        for (df, want) in [
+            (1.0, 12.706),
+            (2.0, 4.303),
+            (3.0, 3.182),
+            (5.0, 2.571),
+            (10.0, 2.228),
+            (30.0, 2.042),
+        ] {
             assert!((t_quantile(0.975, df) - want).abs() < 2e-3, "df {df}");
         }
         // Bonferroni over 4 pipelines: 1 − 0.0125 / 2, three degrees of freedom.
-        assert!((t_quantile(0.99375, 3) - 5.392).abs() < 5e-3);
+        assert!((t_quantile(0.99375, 3.0) - 5.392).abs() < 5e-3);
+        // A fractional (Satterthwaite) df lies between its neighbours.
+        let t = t_quantile(0.975, 2.5);
+        assert!(t < 4.303 && t > 3.182, "{t}");
     }
 
     #[test]
     fn the_design_is_stratified_deterministic_and_seeded() {
         let key: Vec<(u32, u64)> = (0..64).map(|i| (0, (i * 37 % 64) as u64)).collect();
-        let (h, g) = design(&key, 0.25, 5).unwrap();
-        assert_eq!((h, g.len()), (4, 4), "16 tiles: 4 strata × 4 groups");
-        assert_eq!(g, design(&key, 0.25, 5).unwrap().1, "same seed, same tiles");
+        let s = design(&key, 0.25, 5).unwrap();
+        assert_eq!(s.len(), 8, "16 tiles: 8 strata of two");
+        assert_eq!(s, design(&key, 0.25, 5).unwrap(), "same seed, same tiles");
         assert_ne!(
-            g,
-            design(&key, 0.25, 6).unwrap().1,
+            s,
+            design(&key, 0.25, 6).unwrap(),
             "another seed, other tiles"
         );
-        // Every group holds one tile of each stratum (the work quartiles), none twice.
-        let mut all: Vec<usize> = g.iter().flatten().copied().collect();
+        // Stratum h holds the work octile h; two distinct tiles of it drawn.
+        let mut all: Vec<usize> = Vec::new();
+        for (h, st) in s.iter().enumerate() {
+            assert_eq!((st.size, st.drawn.len()), (8, 2));
+            for &t in &st.drawn {
+                assert_eq!(key[t].1 / 8, h as u64, "{st:?}");
+                all.push(t);
+            }
+        }
         all.sort_unstable();
         all.dedup();
         assert_eq!(all.len(), 16);
-        for grp in &g {
-            let mut q: Vec<u64> = grp.iter().map(|&t| key[t].1 / 16).collect();
-            q.sort_unstable();
-            assert_eq!(q, [0, 1, 2, 3], "{grp:?}");
-        }
+        // A small fraction still draws MIN_TILES (three strata of two); odd: three last.
+        let s = design(&key, 0.01, 5).unwrap();
+        assert_eq!(s.iter().map(|x| x.drawn.len()).sum::<usize>(), MIN_TILES);
+        let s = design(&key, 7.0 / 64.0, 5).unwrap();
+        assert_eq!(
+            s.iter().map(|x| x.drawn.len()).collect::<Vec<_>>(),
+            [2, 2, 3]
+        );
         assert!(design(&key, 1.0, 5).is_none(), "every tile: a census");
-        assert!(design(&key[..2], 0.1, 5).is_none(), "two tiles: a census");
+        assert!(design(&key[..6], 0.1, 5).is_none(), "six tiles: a census");
     }
 
     #[test]
     fn a_figure_proportional_to_its_work_is_estimated_exactly() {
-        // q = 100 + 3·x in every group: the estimate is 100 + 3·X with no spread.
-        let groups = [
-            (100.0 + 3.0 * 40.0, 40.0, 2.0),
-            (100.0 + 3.0 * 60.0, 60.0, 2.0),
+        // y = 3·x in every tile, one-off part 50 on top of q0 = 100: exact, no spread.
+        let st = |v: &[f64]| (8.0, v.iter().map(|&x| (3.0 * x, x)).collect::<Vec<_>>());
+        let strata = [st(&[10.0, 20.0]), st(&[40.0, 60.0])];
+        let (i, df) = stratified_estimate(100.0, 50.0, &strata, 1000.0, 0.05);
+        assert!((i.estimate - 3150.0).abs() < 1e-9, "{i:?}");
+        assert!((i.low.unwrap() - 3150.0).abs() < 1e-9 && (i.high.unwrap() - 3150.0).abs() < 1e-9);
+        assert_eq!(df, 2.0, "no spread: every stratum's df");
+        // A spread in one stratum widens the interval; its df is that stratum's alone.
+        let strata = [
+            st(&[10.0, 20.0]),
+            (8.0, vec![(2.0 * 50.0, 50.0), (4.0 * 50.0, 50.0)]),
         ];
-        let i = ratio_estimate(100.0, &groups, 1000.0, 20.0, 0.2, 0.05);
-        assert!((i.estimate - 3100.0).abs() < 1e-9);
-        assert!((i.low.unwrap() - 3100.0).abs() < 1e-9 && (i.high.unwrap() - 3100.0).abs() < 1e-9);
-        // A spread widens the interval around the pooled ratio.
-        let groups = [
-            (100.0 + 2.0 * 50.0, 50.0, 2.0),
-            (100.0 + 4.0 * 50.0, 50.0, 2.0),
-        ];
-        let i = ratio_estimate(100.0, &groups, 1000.0, 20.0, 0.2, 0.05);
-        assert!((i.estimate - 3100.0).abs() < 1e-9);
-        assert!(i.low.unwrap() < 3100.0 && i.high.unwrap() > 3100.0);
-        assert!(i.contains(3100.0) && !i.contains(1e9));
-        // One group: an estimate without an interval.
-        let i = ratio_estimate(100.0, &groups[..1], 1000.0, 20.0, 0.1, 0.05);
+        let (i, df) = stratified_estimate(100.0, 0.0, &strata, 1000.0, 0.05);
+        assert!(i.low.unwrap() < i.estimate && i.high.unwrap() > i.estimate);
+        assert!((df - 1.0).abs() < 1e-9, "{df}");
+        assert!(i.contains(i.estimate) && !i.contains(1e9));
+        // One tile per stratum: an estimate without an interval.
+        let strata = [(8.0, vec![(30.0, 10.0)]), (8.0, vec![(120.0, 40.0)])];
+        let (i, _) = stratified_estimate(100.0, 0.0, &strata, 1000.0, 0.05);
         assert!(i.low.is_none() && i.high.is_none());
+        assert!((i.estimate - 3100.0).abs() < 1e-9);
     }
 }
