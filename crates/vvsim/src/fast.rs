@@ -7,28 +7,25 @@
 //!   bound; how far below the cycle model it lands is measured, not modelled.
 //! - `--sample FRACTION [--seed N]`: the cycle model on a stratified random sample of the
 //!   screen tiles (`cycle.tile_size`), extrapolated with a ratio estimator whose auxiliary
-//!   variable is the bit-true model's per-tile work, with a 95 % confidence interval from
-//!   random groups (below).
+//!   variable is the bit-true model's per-tile work, with a 95 % confidence interval (below).
 //!
 //! What "the cycles of a tile" means here: the cycle model is run on a set S of tiles alone
 //! (`vv_cycle::run_tiles`: the tree above tile size is walked as in the full frame, below it
-//! only S is made and resolved). Its cycles C(S) are those of the same pipelined machine
-//! streaming only S, with the fills, drains and overlaps of such a stream. C(∅), the run with
-//! no tile, is the fixed part (setup, the top of the tree, the end of frame).
-//! The tile-dependent part C(S) − C(∅) is taken as proportional to the work x(S) of S, with
-//! the ratio estimated from the sample: Ĉ = C(∅) + (C(S) − C(∅)) · X / x(S), X the work of
-//! every tile (known from the bit-true model). The same for every unit's busy cycles, each
-//! with its own auxiliary work (the unit's per-tile bound, its pipeline's tiles only).
+//! only S is made and resolved). C(∅), the run with no tile, is the fixed part (setup, the
+//! top of the tree, the end of frame). Every sampled tile t is run alone, y_t = C({t}) − C(∅),
+//! and each pipeline's sampled tiles once together (the union).
 //!
-//! The sample: per pipeline, tiles sorted by work are cut into H strata of equal size; from
-//! each stratum G tiles are drawn without replacement (SplitMix64 from the seed, a fixed
-//! order: no hash-map order), the j-th into group j. Each group is then a small stratified
-//! sample of its own, simulated in its own run (G + 1 cycle-model runs per pipeline's
-//! groups and the empty run). The ratio is pooled over the groups; its variance is the
-//! linearised random-group one (Wolter, *Introduction to Variance Estimation*, ch. 2) times
-//! the finite-population correction; the interval uses Student's t with G − 1 degrees of
-//! freedom. With several pipelines the frame is the slowest pipeline's estimate, each at
-//! 1 − 0.05 ÷ P (Bonferroni).
+//! The sample: per pipeline, m = max(⌈FRACTION · N⌉, 6) tiles; its tiles sorted by work are
+//! cut into ⌊m ÷ 2⌋ strata of equal size and two tiles drawn from each without replacement
+//! (SplitMix64 from the seed, a fixed order: no hash-map order). The estimate is the
+//! combined ratio estimator of stratified sampling (Cochran 6.11) on the per-tile work, its
+//! variance from the per-stratum residuals, Student's t at the Satterthwaite degrees of
+//! freedom. Tiles run alone need not add up to their stream: two models are computed, the
+//! additive one (k = 0) and one with a one-off part k per run measured from the union
+//! (Σ y_t − y(S) = (m − 1)·k); the estimate is their mean and the interval spans both. The
+//! same for every unit's busy cycles, each with its own auxiliary work (the unit's per-tile
+//! bound, its pipeline's tiles only). With several pipelines the frame is the slowest
+//! pipeline's estimate, each at 1 − 0.05 ÷ P (Bonferroni).
 
 use crate::estimate::{unit_bounds, BoundEstimate};
 use crate::io::write_atomic;
