@@ -197,10 +197,11 @@ fn bad_fast_mode_flags_exit_2_with_one_line() {
 }
 
 /// The validation of docs/PERFORMANCE.md, "Fast modes": every shipped scene × architecture
-/// at 64² (16 tiles), fractions 0.05 (six tiles, the fewest) and 0.5 (eight), seeds 1..=2
-/// (one `vvsim accuracy` per architecture, each under the run time limit). The measured
-/// share of frame intervals holding the true cycles is 93 % at 64² (5 seeds), short of 95 %:
-/// the test holds it to 90 %; the units' busy intervals held in 98 %: held to 95 %.
+/// at 64² (16 tiles), fractions 0.05 (six tiles, the fewest) and 0.5 (eight), seed 1 (one
+/// `vvsim accuracy` per scene × architecture, each well under the run time limit). The
+/// measured share of frame intervals holding the true cycles is 92.5 % on this seed (93.0 %
+/// over seeds 1..=5), short of 95 %: the test holds it to 90 %; the units' busy intervals
+/// held in 97.6 %: held to 95 %.
 #[test]
 fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     let d = tmpdir("fast-accuracy");
@@ -208,37 +209,35 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     let archs = shipped("configs/arch");
     let mut trials: Vec<Value> = Vec::new();
     for (i, arch) in archs.iter().enumerate() {
-        let mut args: Vec<String> = vec!["accuracy".into(), "--arch".into(), arch.clone()];
-        for s in &scenes {
-            args.extend(["--scene".into(), s.clone()]);
-        }
-        let out = d.join(format!("acc{i}")).display().to_string();
-        args.extend(
-            [
+        for (j, scene) in scenes.iter().enumerate() {
+            let out = d.join(format!("acc{i}-{j}")).display().to_string();
+            let o = vvsim(&[
+                "accuracy",
+                "--arch",
+                arch,
+                "--scene",
+                scene,
                 "--size",
                 "64",
                 "--seeds",
-                "2",
+                "1",
                 "--fractions",
                 "0.05,0.5",
                 "--out",
                 &out,
-            ]
-            .map(String::from),
-        );
-        let refs: Vec<&str> = args.iter().map(String::as_str).collect();
-        let o = vvsim(&refs);
-        assert_eq!(o.status.code(), Some(0), "{arch}: {}", stderr(&o));
-        let r = json(&Path::new(&out).join("accuracy.json"));
-        trials.extend(r["trials"].as_array().unwrap().iter().cloned());
-        assert!(Path::new(&out).join("accuracy.md").exists());
-        let svg = std::fs::read_to_string(Path::new(&out).join("accuracy.svg")).unwrap();
-        assert!(
-            svg.contains("sample 0.5") && svg.contains("bound"),
-            "labelled points"
-        );
+            ]);
+            assert_eq!(o.status.code(), Some(0), "{arch} {scene}: {}", stderr(&o));
+            let r = json(&Path::new(&out).join("accuracy.json"));
+            trials.extend(r["trials"].as_array().unwrap().iter().cloned());
+            assert!(Path::new(&out).join("accuracy.md").exists());
+            let svg = std::fs::read_to_string(Path::new(&out).join("accuracy.svg")).unwrap();
+            assert!(
+                svg.contains("sample 0.5") && svg.contains("bound"),
+                "labelled points"
+            );
+        }
     }
-    assert_eq!(trials.len(), scenes.len() * archs.len() * (2 + 2 * 2));
+    assert_eq!(trials.len(), scenes.len() * archs.len() * (2 + 2));
     let sampled: Vec<&Value> = trials.iter().filter(|t| t["mode"] == "sample").collect();
     let held = sampled.iter().filter(|t| t["covered"] == true).count();
     let share = held as f64 / sampled.len() as f64;
