@@ -851,9 +851,20 @@ impl<M, U: Unit<M>> Engine<M, U> {
     ) -> Result<bool, SimError> {
         let mut progress = false;
         for u in 0..self.units.len() as u32 {
-            progress |= self.tick_unit::<OBSERVED>(u, now, false, hooks)?;
+            match self.tick_unit::<OBSERVED>(u, now, false, hooks) {
+                Some(p) => progress |= p,
+                None => return Err(self.take_misuse()),
+            }
         }
         Ok(progress)
+    }
+
+    /// The port misuse [`Engine::tick_unit`] recorded (it returned `None`).
+    #[cold]
+    fn take_misuse(&mut self) -> SimError {
+        self.misuse
+            .take()
+            .expect("tick_unit returns None only after recording a misuse")
     }
 
     fn tick_smart<const OBSERVED: bool>(
@@ -877,7 +888,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
             }
         }
         let mut progress = false;
-        let mut result = Ok(());
+        let mut ok = true;
         for &u in &current {
             let s = &mut self.state[u as usize];
             if self.sched.scheduled[u as usize] != now || s.listed == now {
@@ -885,25 +896,31 @@ impl<M, U: Unit<M>> Engine<M, U> {
             }
             s.listed = now;
             match self.tick_unit::<OBSERVED>(u, now, true, hooks) {
-                Ok(p) => progress |= p,
-                Err(e) => {
-                    result = Err(e);
+                Some(p) => progress |= p,
+                None => {
+                    ok = false;
                     break;
                 }
             }
         }
         self.current = current;
-        result.map(|()| progress)
+        if ok {
+            Ok(progress)
+        } else {
+            Err(self.take_misuse())
+        }
     }
 
-    #[inline]
+    /// Ticks unit `u`: whether it made progress, or `None` when it broke the port rules
+    /// (the error is then in `self.misuse`, for the caller to take).
+    #[inline(always)]
     fn tick_unit<const OBSERVED: bool>(
         &mut self,
         u: u32,
         now: u64,
         smart: bool,
         hooks: &mut Hooks<'_, M>,
-    ) -> Result<bool, SimError> {
+    ) -> Option<bool> {
         let i = u as usize;
         let s = &mut self.state[i];
         // Charge the cycles it slept to the outcome that put it to sleep.
@@ -944,15 +961,8 @@ impl<M, U: Unit<M>> Engine<M, U> {
         }
         let s = &mut self.state[i];
         if let Some((f, op)) = misuse {
-            return Err(SimError::PortMisuse {
-                cycle: now,
-                unit: s.name.clone(),
-                fifo: self
-                    .fifos
-                    .get(f as usize)
-                    .map_or_else(|| format!("#{f}"), |q| q.spec.name.clone()),
-                op,
-            });
+            self.misuse = Some(misuse_error(now, &s.name, &self.fifos, f, op));
+            return None;
         }
         let progress = outcome == Tick::Busy || pops + pushes > 0;
         s.items_in += u64::from(pops);
@@ -1009,7 +1019,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 }
             }
         }
-        Ok(progress)
+        Some(progress)
     }
 
     /// Counters of unit `i` over cycles `< end`, including cycles it slept.
@@ -1022,7 +1032,16 @@ impl<M, U: Unit<M>> Engine<M, U> {
         c
     }
 
+    /// Takes the samples due up to `upto` (one test per cycle when sampling is off).
+    #[inline(always)]
     fn take_samples(&mut self, upto: u64) {
+        if self.config.sample_every.is_some() && self.next_sample <= upto {
+            self.take_samples_due(upto);
+        }
+    }
+
+    #[inline(never)]
+    fn take_samples_due(&mut self, upto: u64) {
         let Some(every) = self.config.sample_every else {
             return;
         };
@@ -1126,6 +1145,20 @@ impl<M> Hooks<'_, M> {
             obs: None,
             interest: Interest::NONE,
         }
+    }
+}
+
+/// The error of a unit that used a port it does not hold.
+#[cold]
+#[inline(never)]
+fn misuse_error<M>(now: u64, unit: &str, fifos: &[Fifo<M>], f: u32, op: PortOp) -> SimError {
+    SimError::PortMisuse {
+        cycle: now,
+        unit: unit.to_string(),
+        fifo: fifos
+            .get(f as usize)
+            .map_or_else(|| format!("#{f}"), |q| q.spec.name.clone()),
+        op,
     }
 }
 
