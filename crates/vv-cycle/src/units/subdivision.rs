@@ -62,6 +62,10 @@ pub struct Subdivision<'s, 'a> {
     p: SubdivisionParams,
     bound_test_culling: bool,
     stack: Vec<Slot>,
+    /// Bit k set: stack entry k is untested, holds its node and that node needs a test
+    /// (the entries the issue logic may send; the others it would skip), so issuing
+    /// looks at those alone.
+    issuable: Vec<u64>,
     stack_used: u64,
     next_slot: u64,
     outstanding: u32,
@@ -118,6 +122,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             p,
             bound_test_culling,
             stack: Vec::with_capacity(setup.max_pending_nodes()),
+            issuable: vec![0; setup.max_pending_nodes().div_ceil(64) + 1],
             stack_used: 0,
             next_slot: 0,
             outstanding: 0,
@@ -182,6 +187,9 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         let words = node.words();
         self.stack_used += u64::from(words);
         self.max_stack_words = self.max_stack_words.max(self.stack_used);
+        let k = self.stack.len();
+        let issuable = state == State::Untested && node.needs_test();
+        self.set_issuable(k, issuable);
         self.stack.push(Slot {
             x0: node.x0,
             y0: node.y0,
@@ -194,8 +202,46 @@ impl<'s, 'a> Subdivision<'s, 'a> {
 
     fn pop_slot(&mut self) -> Slot {
         let s = self.stack.pop().expect("top exists");
+        self.set_issuable(self.stack.len(), false);
         self.stack_used -= u64::from(s.words);
         s
+    }
+
+    #[inline]
+    fn set_issuable(&mut self, k: usize, on: bool) {
+        let w = k / 64;
+        if w >= self.issuable.len() {
+            // Only if the stack outgrows its setup size (then it has grown too).
+            self.issuable.resize(w + 1, 0);
+        }
+        let bit = 1u64 << (k % 64);
+        if on {
+            self.issuable[w] |= bit;
+        } else {
+            self.issuable[w] &= !bit;
+        }
+    }
+
+    /// The highest issuable stack entry in `lo..hi`.
+    #[inline]
+    fn prev_issuable(&self, lo: usize, hi: usize) -> Option<usize> {
+        if hi <= lo {
+            return None;
+        }
+        let mut w = (hi - 1) / 64;
+        // Bits below `hi` in its word.
+        let mut bits = self.issuable[w] & (u64::MAX >> (63 - (hi - 1) % 64));
+        loop {
+            if bits != 0 {
+                let k = w * 64 + 63 - bits.leading_zeros() as usize;
+                return (k >= lo).then_some(k);
+            }
+            if w == 0 || w * 64 <= lo {
+                return None;
+            }
+            w -= 1;
+            bits = self.issuable[w];
+        }
     }
 
     fn mark(&mut self, x: u32, y: u32) {
@@ -250,7 +296,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
                 .stack
                 .iter_mut()
                 .rev()
-                .find(|s| s.state == State::InFlight(slot))
+                .find(|s| matches!(s.state, State::InFlight(n) if n == slot))
             {
                 let words = node.words();
                 self.stack_used -= u64::from(s.words - words.min(s.words));
@@ -407,14 +453,19 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         let mut k = self.stack.len();
         // Look-ahead is bounded like a hardware issue window: only the top entries are seen.
         let window_end = k.saturating_sub(self.p.issue_window as usize);
+        // Entries that are not untested, or whose node needs no test, are skipped without
+        // a look (`issuable`); of the others, those whose pixels are all done.
         while issued < self.p.issue_width && self.outstanding < self.p.outstanding && k > window_end
         {
-            k -= 1;
+            let Some(j) = self.prev_issuable(window_end, k) else {
+                break;
+            };
+            k = j;
             let s = &self.stack[k];
-            if s.state != State::Untested || self.tree.all_done(s.x0, s.y0, s.size) {
-                continue;
-            }
-            if !s.node.as_ref().is_some_and(|n| n.needs_test()) {
+            debug_assert!(
+                s.state == State::Untested && s.node.as_ref().is_some_and(|n| n.needs_test())
+            );
+            if self.tree.all_done(s.x0, s.y0, s.size) {
                 continue;
             }
             let slot = self.next_slot;
@@ -423,6 +474,7 @@ impl<'s, 'a> Subdivision<'s, 'a> {
             match ctx.push_words(self.links.to_evaluator, Msg::Test { slot, node }, words) {
                 Ok(()) => {
                     self.stack[k].state = State::InFlight(slot);
+                    self.set_issuable(k, false);
                     self.next_slot += 1;
                     self.outstanding += 1;
                     issued += 1;
