@@ -10,25 +10,130 @@ use vv_pipeline::functional::{Leaf, Medium, Node};
 
 /// A leaf item on its way to the accumulator: the leaf, then what the texture unit and the
 /// shader added to it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+///
+/// The added words are raw words of the architecture's formats, which hold at most 64 bits
+/// (`vv_fixed::MAX_TOTAL_BITS`), so they are kept as `i64`: an item is 120 bytes instead of
+/// 208, and a message is moved without a `memcpy` call (it is moved several times per leaf:
+/// leaf buffer, links, unit queues).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Work {
     pub leaf: Leaf,
-    /// The segment's medium (texture unit); None for hits and for empty media.
-    pub medium: Option<Medium>,
-    /// The hit's colour words (shader).
-    pub colour: [i128; 3],
-    /// Whether the shader has added `colour`.
-    pub shaded: bool,
+    /// The segment's medium (texture unit): length, σ₂, colour; zero when absent.
+    medium: [i64; 5],
+    /// The hit's colour words (shader); zero until shaded.
+    colour: [i64; 3],
+    has_medium: bool,
+    shaded: bool,
+}
+
+/// A raw word of at most 64 bits as stored in a [`Work`].
+fn word(v: i128) -> Option<i64> {
+    i64::try_from(v).ok()
 }
 
 impl Work {
     pub fn new(leaf: Leaf) -> Work {
         Work {
             leaf,
-            medium: None,
+            medium: [0; 5],
             colour: [0; 3],
+            has_medium: false,
             shaded: false,
         }
+    }
+
+    /// An item with these parts; None if a word does not fit 64 bits (no format's word is
+    /// wider: only a foreign trace can hold one).
+    pub fn from_parts(
+        leaf: Leaf,
+        medium: Option<Medium>,
+        colour: Option<[i128; 3]>,
+    ) -> Option<Work> {
+        let mut w = Work::new(leaf);
+        w.try_set_medium(medium)?;
+        if let Some(c) = colour {
+            w.try_set_colour(c)?;
+        }
+        Some(w)
+    }
+
+    /// The segment's medium (texture unit); None for hits and for empty media.
+    #[inline]
+    pub fn medium(&self) -> Option<Medium> {
+        let [len, sigma2, r, g, b] = self.medium;
+        self.has_medium.then_some(Medium {
+            len: len.into(),
+            sigma2: sigma2.into(),
+            colour: [r.into(), g.into(), b.into()],
+        })
+    }
+
+    /// Whether the texture unit added a medium.
+    #[inline]
+    pub fn has_medium(&self) -> bool {
+        self.has_medium
+    }
+
+    /// Sets (or clears) the medium. Its words are the datapath's, of formats of at most 64
+    /// bits.
+    #[inline]
+    pub fn set_medium(&mut self, m: Option<Medium>) {
+        self.try_set_medium(m)
+            .expect("medium words have at most 64 bits (vv_fixed::MAX_TOTAL_BITS)");
+    }
+
+    fn try_set_medium(&mut self, m: Option<Medium>) -> Option<()> {
+        match m {
+            None => {
+                self.medium = [0; 5];
+                self.has_medium = false;
+            }
+            Some(m) => {
+                let [r, g, b] = m.colour;
+                self.medium = [word(m.len)?, word(m.sigma2)?, word(r)?, word(g)?, word(b)?];
+                self.has_medium = true;
+            }
+        }
+        Some(())
+    }
+
+    /// The hit's colour words (zero until the shader added them).
+    #[inline]
+    pub fn colour(&self) -> [i128; 3] {
+        self.colour.map(i128::from)
+    }
+
+    /// Whether the shader has added the colour.
+    #[inline]
+    pub fn shaded(&self) -> bool {
+        self.shaded
+    }
+
+    /// The shader's colour words (of a format of at most 64 bits); marks the item shaded.
+    #[inline]
+    pub fn set_colour(&mut self, c: [i128; 3]) {
+        self.try_set_colour(c)
+            .expect("colour words have at most 64 bits (vv_fixed::MAX_TOTAL_BITS)");
+    }
+
+    fn try_set_colour(&mut self, c: [i128; 3]) -> Option<()> {
+        self.colour = [word(c[0])?, word(c[1])?, word(c[2])?];
+        self.shaded = true;
+        Some(())
+    }
+}
+
+/// Serialised as it was when the words were stored as they come (`i128`): the leaf, the
+/// optional medium, the colour and the shaded flag.
+impl serde::Serialize for Work {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = s.serialize_struct("Work", 4)?;
+        st.serialize_field("leaf", &self.leaf)?;
+        st.serialize_field("medium", &self.medium())?;
+        st.serialize_field("colour", &self.colour())?;
+        st.serialize_field("shaded", &self.shaded)?;
+        st.end()
     }
 }
 
@@ -46,7 +151,7 @@ pub fn work_words(w: &Work) -> u32 {
         Leaf::Segment { .. } => 4,
         Leaf::Hit { .. } => 3,
     };
-    base + if w.medium.is_some() { 5 } else { 0 } + if w.shaded { 3 } else { 0 }
+    base + if w.has_medium { 5 } else { 0 } + if w.shaded { 3 } else { 0 }
 }
 
 /// Everything on a link is raw words (integers of the arch file's formats, indices, flags):
@@ -90,6 +195,10 @@ pub enum Msg {
     /// Memory → accumulator: the read data, or the write's acknowledgement.
     FbResponse { tile: u32, write: bool },
 }
+
+// A message is moved by value through links and unit queues: at most 128 bytes keeps every
+// move a few register copies instead of a `memcpy` call.
+const _: () = assert!(std::mem::size_of::<Msg>() <= 128, "Msg grew past 128 bytes");
 
 impl Msg {
     /// Words this item takes on a link.
@@ -145,14 +254,13 @@ mod tests {
             z2: 9,
         };
         let mut work = Work::new(seg);
-        work.medium = Some(Medium {
+        work.set_medium(Some(Medium {
             len: 5,
             sigma2: 6,
             colour: [7, 8, 9],
-        });
+        }));
         let mut shaded = Work::new(hit);
-        shaded.colour = [1, 2, 3];
-        shaded.shaded = true;
+        shaded.set_colour([1, 2, 3]);
         let all = vec![
             Msg::Root {
                 node: Arc::new(node.clone()),

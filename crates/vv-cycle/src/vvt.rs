@@ -440,13 +440,13 @@ pub fn put_msg(out: &mut Vec<u8>, prev: &mut Prev, m: &Msg) -> bool {
                 Leaf::Hit { .. } => K_HIT,
             };
             let mut tag = kind | put_leaf(out, prev, &w.leaf);
-            if let Some(md) = &w.medium {
+            if let Some(md) = &w.medium() {
                 tag |= F_MEDIUM;
                 put_medium(out, md);
             }
-            if w.shaded {
+            if w.shaded() {
                 tag |= F_SHADED;
-                put_colour(out, &w.colour);
+                put_colour(out, &w.colour());
             }
             out[at] = tag;
         }
@@ -470,20 +470,17 @@ pub fn get_msg(r: &mut Reader<'_>, prev: &mut Prev, width: u32) -> Result<Msg, T
             } else {
                 None
             };
-            let (colour, shaded) = if tag & F_SHADED != 0 {
-                (get_colour(r)?, true)
+            let colour = if tag & F_SHADED != 0 {
+                Some(get_colour(r)?)
             } else {
-                ([0; 3], false)
+                None
             };
             if tag & !(F_ALL | 3) != 0 {
                 return Err(r.bad(format!("unknown item flags {tag:#x}")));
             }
-            Ok(Msg::Work(Work {
-                leaf,
-                medium,
-                colour,
-                shaded,
-            }))
+            Work::from_parts(leaf, medium, colour)
+                .map(Msg::Work)
+                .ok_or_else(|| r.bad("an item word has more than 64 bits"))
         }
         K_TILE_START if tag == K_TILE_START => Ok(Msg::TileStart {
             tile: r.small("tile")?,
@@ -749,14 +746,13 @@ mod tests {
             z2: 77,
         };
         let mut shaded = Work::new(hit.clone());
-        shaded.colour = [1, -2, i128::MAX];
-        shaded.shaded = true;
+        shaded.set_colour([1, -2, i64::MAX.into()]);
         let mut textured = Work::new(seg.clone());
-        textured.medium = Some(Medium {
+        textured.set_medium(Some(Medium {
             len: -5,
             sigma2: 1 << 40,
-            colour: [1, i128::MIN, -7],
-        });
+            colour: [1, i64::MIN.into(), -7],
+        }));
         vec![
             Item {
                 cycle: 0,

@@ -599,7 +599,7 @@ fn shader_rig(p: ShaderParams, items: Vec<Msg>) -> Vec<(u64, bool)> {
     rig.got(sink)
         .iter()
         .map(|(t, m)| match m {
-            Msg::Work(w) => (*t, w.shaded),
+            Msg::Work(w) => (*t, w.shaded()),
             _ => panic!("not work"),
         })
         .collect()
@@ -1116,8 +1116,8 @@ fn accumulator_rig(
             let leaf = fog.leaf(x, y);
             let mut w = Work::new(leaf.clone());
             if dense {
-                w.medium = st.sample_media(leaf, &mut NoCount);
-                assert!(w.medium.is_some());
+                w.set_medium(st.sample_media(leaf, &mut NoCount));
+                assert!(w.has_medium());
             }
             Msg::Work(w)
         })

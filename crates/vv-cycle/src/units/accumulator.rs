@@ -330,7 +330,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                 match w.leaf {
                     Leaf::Segment { .. } => {
                         self.segments += 1;
-                        if let Some(med) = &w.medium {
+                        if let Some(med) = &w.medium() {
                             if self.setup.accumulate_segment(
                                 &mut self.pixels[i],
                                 med,
@@ -346,7 +346,7 @@ impl<'s, 'a> Accumulator<'s, 'a> {
                     Leaf::Hit { .. } => {
                         self.counters.hits += 1;
                         self.setup
-                            .accumulate_hit(&mut self.pixels[i], w.colour, &mut self.reg);
+                            .accumulate_hit(&mut self.pixels[i], w.colour(), &mut self.reg);
                         // The subdivision stage marked the pixel when it sent the hit.
                         self.done[i] = true;
                     }

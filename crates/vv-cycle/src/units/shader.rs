@@ -74,8 +74,7 @@ impl<'s, 'a> Shader<'s, 'a> {
             let mut m = ctx.pop(self.input).expect("peeked");
             if let Msg::Work(w) = &mut m {
                 if hit {
-                    w.colour = self.setup.shade_hit(&w.leaf, &mut self.reg);
-                    w.shaded = true;
+                    w.set_colour(self.setup.shade_hit(&w.leaf, &mut self.reg));
                     self.shaded += 1;
                     self.phong_free = now + u64::from(self.p.cycles_per_hit);
                     started = true;

@@ -275,11 +275,11 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
                 self.reads.clear();
                 if matches!(w.leaf, Leaf::Segment { .. }) {
                     let reads = &mut self.reads;
-                    w.medium =
-                        self.setup
-                            .sample_media_reads(&w.leaf, &mut self.reg, |t, uvw, lod| {
-                                reads.push((t, uvw, lod))
-                            });
+                    w.set_medium(self.setup.sample_media_reads(
+                        &w.leaf,
+                        &mut self.reg,
+                        |t, uvw, lod| reads.push((t, uvw, lod)),
+                    ));
                 }
                 if !around {
                     let taps = self.footprint();
