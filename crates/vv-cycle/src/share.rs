@@ -60,6 +60,10 @@ pub fn owns(share: Share<'_>, x0: u32, y0: u32, size: u32, w: u32, h: u32) -> bo
         current,
         sample,
     } = share;
+    // One pipeline, every tile: it owns everything (tested first: this runs per child made).
+    if count == 1 && sample.is_none() && mapping != Mapping::Dynamic {
+        return true;
+    }
     let tiles_x = w.div_ceil(tile);
     // A sampled run walks the nodes above tile size as the full frame does (their cost is
     // then in the run with no tile, not extrapolated); below, only the sampled tiles.

@@ -62,9 +62,9 @@ pub struct Subdivision<'s, 'a> {
     p: SubdivisionParams,
     bound_test_culling: bool,
     stack: Vec<Slot>,
-    /// Bit k set: stack entry k is untested, holds its node and that node needs a test
-    /// (the entries the issue logic may send; the others it would skip), so issuing
-    /// looks at those alone.
+    /// Bit k set: stack entry k is untested, holds its node, that node needs a test and its
+    /// pixels were not all done when last looked at (the entries the issue logic may send;
+    /// it would skip the others, done being final), so issuing looks at those alone.
     issuable: Vec<u64>,
     stack_used: u64,
     next_slot: u64,
@@ -466,6 +466,8 @@ impl<'s, 'a> Subdivision<'s, 'a> {
                 s.state == State::Untested && s.node.as_ref().is_some_and(|n| n.needs_test())
             );
             if self.tree.all_done(s.x0, s.y0, s.size) {
+                // Done stays done: it would be skipped at every later look too.
+                self.set_issuable(k, false);
                 continue;
             }
             let slot = self.next_slot;

@@ -191,6 +191,15 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
     /// Cycles the banked cache needs for `self.lines`: the most lines in one bank.
     fn bank_cycles(&self) -> u64 {
         let banks = u64::from(self.p.cache_banks);
+        // Lines per bank, counted in one pass when the banks fit a small array.
+        const SMALL: usize = 64;
+        if banks as usize <= SMALL {
+            let mut per = [0u64; SMALL];
+            for &l in &self.lines {
+                per[(l % banks) as usize] += 1;
+            }
+            return per[..banks as usize].iter().copied().max().unwrap_or(0);
+        }
         self.lines
             .iter()
             .map(|&l| {
