@@ -106,7 +106,13 @@ impl Unit<Msg> for Evaluator<'_, '_> {
         let started = self.accept(ctx);
         let now = ctx.now();
         // The next result to finish, or the lanes still computing.
-        let next = self.queue.iter().map(|q| q.0).find(|&r| r > now);
+        // The first result still in the pipeline: the front one, unless the front is ready
+        // (then the front was refused downstream and the queue is looked through).
+        let next = match self.queue.front() {
+            Some(&(r, ..)) if r > now => Some(r),
+            Some(_) => self.queue.iter().map(|q| q.0).find(|&r| r > now),
+            None => None,
+        };
         if let Some(r) = next {
             ctx.wake_at(r);
         }

@@ -192,7 +192,7 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
     fn bank_cycles(&self) -> u64 {
         let banks = u64::from(self.p.cache_banks);
         // Lines per bank, counted in one pass when the banks fit a small array.
-        const SMALL: usize = 64;
+        const SMALL: usize = 16;
         if banks as usize <= SMALL {
             let mut per = [0u64; SMALL];
             for &l in &self.lines {
