@@ -23,7 +23,7 @@
 //! The factor fᵢ·w⁴ comes from the w unit (`super::w4`) as a `pert_factor` mantissa with its
 //! exponent: no f64 on the per-node path.
 
-use super::w4::{mantissa, Factor};
+use super::w4::{mantissa, Factor, Mant};
 use super::{counted, Units};
 use vv_fixed::{arith, EventSink, QFormat, Status};
 use vv_ref::LocalQuadric;
@@ -501,21 +501,24 @@ pub fn classify(lo: i128, hi: i128) -> Class {
     }
 }
 
-/// `v >> n` rounded up or down (v ≥ 0).
-fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
-    if n >= 127 {
-        return (if up && v > 0 { 1 } else { 0 }, v != 0);
+/// `v >> n` rounded up or down (v ≥ 0), on 64-bit words.
+#[inline(always)]
+fn shr_dir64(v: u64, n: u32, up: bool) -> (u64, bool) {
+    if n >= 64 {
+        return ((up && v > 0) as u64, v != 0);
     }
     let q = v >> n;
-    let inexact = v & ((1i128 << n) - 1) != 0;
-    (if up && inexact { q + 1 } else { q }, inexact)
+    let inexact = v & ((1u64 << n) - 1) != 0;
+    (q + (up && inexact) as u64, inexact)
 }
 
 /// One perturbation term `factor · max(x, 0)³` bounded in direction `up` (upper bound if true),
 /// where x is a raw word with `x_frac` fraction bits of the perturbation's quadric at exponent
 /// `k`, returned as a raw `pert_align` word at the base quadric's exponent `k0`. `factor` =
 /// fᵢ·w⁴ (one end of its range, a `pert_factor` mantissa from the w unit, `datapath::w4`).
+/// x ≤ 0 (R = 0), a zero factor and an unbounded one make no product and count nothing.
 #[allow(clippy::too_many_arguments)]
+#[inline]
 pub fn perturbation_term<S: EventSink>(
     x: i128,
     x_frac: i32,
@@ -526,36 +529,63 @@ pub fn perturbation_term<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> i128 {
-    let neg = factor.is_negative();
+    if x <= 0 {
+        return 0;
+    }
+    let (fac, neg) = match factor {
+        Factor::Finite { mag, neg } => (mag, neg),
+        // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
+        Factor::Unbounded { neg } => {
+            // Round the magnitude up when the signed result is to be rounded up and positive.
+            let m = if up != neg {
+                u.pert_align.fmt.max_raw()
+            } else {
+                0
+            };
+            return if neg { -m } else { m };
+        }
+    };
+    if fac.m == 0 {
+        return 0;
+    }
+    term_product(x, x_frac, k, fac, neg, up, k0, u, sink)
+}
+
+/// The product of [`perturbation_term`] for x > 0 and a non-zero finite factor: mantissas of
+/// at most 30 bits (`arch.rs`), so m³ is a 128-bit product of 64-bit words and the rest fits
+/// 64 bits.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn term_product<S: EventSink>(
+    x: i128,
+    x_frac: i32,
+    k: i32,
+    fac: Mant,
+    neg: bool,
+    up: bool,
+    k0: i32,
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
     // Round the magnitude up when the signed result is to be rounded up and positive, etc.
     let mag_up = up != neg;
     let out = u.pert_align.fmt;
     let fmax = out.max_raw();
     let finish = |m: i128| if neg { -m } else { m };
-    let fac = match factor {
-        Factor::Finite { mag, .. } => mag,
-        // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
-        Factor::Unbounded { .. } => {
-            return if x <= 0 {
-                0
-            } else {
-                finish(if mag_up { fmax } else { 0 })
-            }
-        }
-    };
-    if x <= 0 || fac.m == 0 {
-        return 0;
-    }
     let p = u.cfg.pert.frac_bits as u32;
     let pf = u.pert_factor.fmt.frac_bits as u32;
     let (m, sh, i1) = mantissa(x, p, mag_up);
-    let (m3, i2) = shr_dir(m * m * m, 2 * p, mag_up);
+    // m³ < 2^(3p) ≤ 2^90, rounded once to p bits (2p ≤ 60).
+    let cube = (m * m) as u128 * m as u128;
+    let m3 = (cube >> (2 * p)) as u64;
+    let i2 = cube & ((1u128 << (2 * p)) - 1) != 0;
+    let m3 = m3 + (mag_up && i2) as u64;
     // |factor| = fm·2^fe with fm of pf bits.
-    let (fm, fe) = (fac.m, fac.e - pf as i32);
-    // fm·m3 < 2^(pf + p) ≤ 2^60: exact, then rounded once to p bits.
-    let (pm, i4) = shr_dir(fm * m3, pf, mag_up);
+    let (fm, fe) = (fac.m as u64, fac.e - pf as i32);
+    // fm·m3 ≤ 2^(pf + p) ≤ 2^60: exact, then rounded once to p bits.
+    let (pm, i4) = shr_dir64(fm * m3, pf, mag_up);
     u.pert.count(
-        pm,
+        pm as i128,
         Status {
             overflow: false,
             inexact: i1 | i2 | i4,
@@ -568,6 +598,7 @@ pub fn perturbation_term<S: EventSink>(
     let (mag, st) = if pm == 0 {
         (0, Status::default())
     } else if e >= 0 {
+        let pm = pm as i128;
         if bitlen(pm) as i64 + e as i64 > out.total_bits as i64 - 1 {
             // Beyond the word: saturated (outward) or wrapped, per its mode.
             match out.overflow {
@@ -591,9 +622,9 @@ pub fn perturbation_term<S: EventSink>(
             (pm << e, Status::default())
         }
     } else {
-        let (r, inexact) = shr_dir(pm, (-e) as u32, mag_up);
+        let (r, inexact) = shr_dir64(pm, (-e) as u32, mag_up);
         (
-            r,
+            r as i128,
             Status {
                 overflow: false,
                 inexact,
@@ -627,17 +658,23 @@ pub fn free_form_range_widened<S: EventSink>(
     sink: &mut S,
 ) -> (i128, i128) {
     let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
+    if factors.is_empty() {
+        return (lo, hi);
+    }
     let k0 = q[0].exp;
     let bf = u.bounds.fmt;
     let xf = bf.frac_bits as i32;
-    let f = u.pert_align.fmt;
     // The running sums start in the bounds word and continue in pert_align's.
-    let mut sf = bf;
+    let first = &u.ops.pert_add;
+    let next = first.same_format();
     for (i, &(flo, fhi)) in factors.iter().enumerate() {
         let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
         let k = q[i + 1].exp;
         // amp ≥ 0: lo += flo·R(l), hi += fhi·R(h); amp < 0: lo += flo·R(h), hi += fhi·R(l).
-        let (tl, th) = if !flo.is_negative() {
+        // Both ends ≤ 0: R = 0 at both, no term (and nothing counted, as perturbation_term).
+        let (tl, th) = if l <= 0 && h <= 0 {
+            (0, 0)
+        } else if !flo.is_negative() {
             (
                 perturbation_term(l, xf, k, flo, false, k0, u, sink),
                 perturbation_term(h, xf, k, fhi, true, k0, u, sink),
@@ -648,14 +685,16 @@ pub fn free_form_range_widened<S: EventSink>(
                 perturbation_term(l, xf, k, fhi, true, k0, u, sink),
             )
         };
-        lo = counted(&u.pert_align, add_directed(lo, &sf, tl, &f, false), sink);
-        hi = counted(&u.pert_align, add_directed(hi, &sf, th, &f, true), sink);
-        sf = f;
+        let add = if i == 0 { first } else { &next };
+        lo = counted(&u.pert_align, add.apply(lo, tl, false), sink);
+        hi = counted(&u.pert_align, add.apply(hi, th, true), sink);
     }
     (lo, hi)
 }
 
-/// a (format fa) + b (format `out`) rounded toward −∞ or +∞ into `out`.
+/// a (format fa) + b (format `out`) rounded toward −∞ or +∞ into `out`:
+/// `AddDirected::new(fa, out).apply(a, b, up)`.
+#[cfg(test)]
 fn add_directed(a: i128, fa: &QFormat, b: i128, out: &QFormat, up: bool) -> (i128, Status) {
     // Align both at the finer binary point (exact in i128 for these widths), then round once.
     let fine = fa.frac_bits.max(out.frac_bits);
@@ -663,6 +702,95 @@ fn add_directed(a: i128, fa: &QFormat, b: i128, out: &QFormat, up: bool) -> (i12
     let sb = (fine - out.frac_bits) as u32;
     let sum = (a << sa.min(60)) + (b << sb.min(60));
     directed(sum, &QFormat::signed(64, fine), out, up)
+}
+
+/// The adder of a perturbation term into the free form's running sum, a (format fa) + b
+/// (format `out`) rounded toward −∞ or +∞ into `out`, prepared for its two formats: both
+/// aligned at the finer binary point (shifts `sa`, `sb`), the sum rounded by `d` bits and put
+/// into `out`'s range (`min`, `max`) by its overflow mode — what `directed` does with the sum
+/// as a 64-bit word at that point. Prepared once per pipeline (`Ops::pert_add`).
+#[derive(Debug, Clone, Copy)]
+pub struct AddDirected {
+    sa: u32,
+    sb: u32,
+    d: u32,
+    /// No alignment and no rounding (sa = sb = d = 0): the sum as it is.
+    plain: bool,
+    min: i128,
+    max: i128,
+    out: QFormat,
+}
+
+impl AddDirected {
+    pub fn new(fa: &QFormat, out: &QFormat) -> AddDirected {
+        let fine = fa.frac_bits.max(out.frac_bits);
+        let sa = (fine - fa.frac_bits) as u32;
+        let sb = (fine - out.frac_bits) as u32;
+        let d = (fine as i32 - out.frac_bits as i32).clamp(0, 120) as u32;
+        AddDirected {
+            sa: sa.min(60),
+            sb: sb.min(60),
+            d,
+            plain: sa.min(60) == 0 && sb.min(60) == 0 && d == 0,
+            min: out.min_raw(),
+            max: out.max_raw(),
+            out: *out,
+        }
+    }
+
+    /// `AddDirected::new(out, out)`: no alignment, no rounding.
+    #[inline]
+    pub fn same_format(&self) -> AddDirected {
+        AddDirected {
+            sa: 0,
+            sb: 0,
+            d: 0,
+            plain: true,
+            ..*self
+        }
+    }
+
+    /// `add_directed(a, fa, b, out, up)` for the formats it was prepared for.
+    #[inline(always)]
+    pub fn apply(&self, a: i128, b: i128, up: bool) -> (i128, Status) {
+        if self.plain {
+            // In range, the sum is below 2^64: no clamp applies, nothing rounds.
+            let v = a + b;
+            if v >= self.min && v <= self.max {
+                return (v, Status::default());
+            }
+        }
+        let v = (a << self.sa) + (b << self.sb);
+        let (w, inexact) = if self.d == 0 {
+            // An exact left shift by 0, clamped far beyond any word as `directed` does.
+            let w = if v != 0 && bitlen(v) >= 126 {
+                v.signum() << 125
+            } else {
+                v
+            };
+            (w, false)
+        } else {
+            let m = (1i128 << self.d) - 1;
+            (if up { v + m } else { v } >> self.d, v & m != 0)
+        };
+        if w >= self.min && w <= self.max {
+            return (
+                w,
+                Status {
+                    overflow: false,
+                    inexact,
+                },
+            );
+        }
+        let (r, st) = fit(w, &self.out);
+        (
+            r,
+            Status {
+                overflow: st.overflow,
+                inexact: st.inexact || inexact,
+            },
+        )
+    }
 }
 
 /// F at the node's centre (u = 0: every quadric's c), for the inside-weighting of leaf
@@ -888,5 +1016,311 @@ mod tests {
             q = child(&q, [Half::Upper; 3], &u, &mut reg);
         }
         assert_eq!(reg.counters(u.coeff.id).unwrap().overflows, 0);
+    }
+}
+
+/// The perturbation term and the free form's range as they were written on `i128` words
+/// (before the 64-bit words and the prepared adders): the reference the fast code is checked
+/// against, bit for bit and event for event.
+#[cfg(test)]
+mod exact {
+    use super::{add_directed, bitlen, bounds_widened, fit, FxQuadric, Units};
+    use crate::datapath::counted;
+    use crate::datapath::w4::Factor;
+    use vv_fixed::{EventSink, Status};
+
+    fn shr_dir(v: i128, n: u32, up: bool) -> (i128, bool) {
+        if n >= 127 {
+            return (if up && v > 0 { 1 } else { 0 }, v != 0);
+        }
+        let q = v >> n;
+        let inexact = v & ((1i128 << n) - 1) != 0;
+        (if up && inexact { q + 1 } else { q }, inexact)
+    }
+
+    fn mantissa(x: i128, p: u32, up: bool) -> (i128, i32, bool) {
+        let bl = bitlen(x);
+        if bl <= p {
+            (x << (p - bl), bl as i32 - p as i32, false)
+        } else {
+            let s = bl - p;
+            let mut m = x >> s;
+            let inexact = x & ((1i128 << s) - 1) != 0;
+            let mut sh = s as i32;
+            if up && inexact {
+                m += 1;
+                if m == 1i128 << p {
+                    m >>= 1;
+                    sh += 1;
+                }
+            }
+            (m, sh, inexact)
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn perturbation_term<S: EventSink>(
+        x: i128,
+        x_frac: i32,
+        k: i32,
+        factor: Factor,
+        up: bool,
+        k0: i32,
+        u: &Units,
+        sink: &mut S,
+    ) -> i128 {
+        let neg = factor.is_negative();
+        let mag_up = up != neg;
+        let out = u.pert_align.fmt;
+        let fmax = out.max_raw();
+        let finish = |m: i128| if neg { -m } else { m };
+        let fac = match factor {
+            Factor::Finite { mag, .. } => mag,
+            Factor::Unbounded { .. } => {
+                return if x <= 0 {
+                    0
+                } else {
+                    finish(if mag_up { fmax } else { 0 })
+                }
+            }
+        };
+        if x <= 0 || fac.m == 0 {
+            return 0;
+        }
+        let p = u.cfg.pert.frac_bits as u32;
+        let pf = u.pert_factor.fmt.frac_bits as u32;
+        let (m, sh, i1) = mantissa(x, p, mag_up);
+        let (m3, i2) = shr_dir(m * m * m, 2 * p, mag_up);
+        let (fm, fe) = (fac.m as i128, fac.e - pf as i32);
+        let (pm, i4) = shr_dir(fm * m3, pf, mag_up);
+        u.pert.count(
+            pm,
+            Status {
+                overflow: false,
+                inexact: i1 | i2 | i4,
+            },
+            sink,
+        );
+        let e =
+            2 * p as i32 + pf as i32 + fe + 3 * sh - 3 * x_frac + out.frac_bits as i32 - 3 * k + k0;
+        let (mag, st) = if pm == 0 {
+            (0, Status::default())
+        } else if e >= 0 {
+            if bitlen(pm) as i64 + e as i64 > out.total_bits as i64 - 1 {
+                match out.overflow {
+                    vv_fixed::Overflow::Saturate => (
+                        fmax,
+                        Status {
+                            overflow: true,
+                            inexact: false,
+                        },
+                    ),
+                    vv_fixed::Overflow::Wrap if e as u32 >= out.total_bits as u32 => (
+                        0,
+                        Status {
+                            overflow: true,
+                            inexact: false,
+                        },
+                    ),
+                    vv_fixed::Overflow::Wrap => fit(pm << e, &out),
+                }
+            } else {
+                (pm << e, Status::default())
+            }
+        } else {
+            let (r, inexact) = shr_dir(pm, (-e) as u32, mag_up);
+            (
+                r,
+                Status {
+                    overflow: false,
+                    inexact,
+                },
+            )
+        };
+        u.pert_align.count(finish(mag), st, sink);
+        finish(mag)
+    }
+
+    pub fn free_form_range_widened<S: EventSink>(
+        q: &[FxQuadric],
+        factors: &[(Factor, Factor)],
+        widen: bool,
+        u: &Units,
+        sink: &mut S,
+    ) -> (i128, i128) {
+        let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
+        let k0 = q[0].exp;
+        let bf = u.bounds.fmt;
+        let xf = bf.frac_bits as i32;
+        let f = u.pert_align.fmt;
+        let mut sf = bf;
+        for (i, &(flo, fhi)) in factors.iter().enumerate() {
+            let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
+            let k = q[i + 1].exp;
+            let (tl, th) = if !flo.is_negative() {
+                (
+                    perturbation_term(l, xf, k, flo, false, k0, u, sink),
+                    perturbation_term(h, xf, k, fhi, true, k0, u, sink),
+                )
+            } else {
+                (
+                    perturbation_term(h, xf, k, flo, false, k0, u, sink),
+                    perturbation_term(l, xf, k, fhi, true, k0, u, sink),
+                )
+            };
+            lo = counted(&u.pert_align, add_directed(lo, &sf, tl, &f, false), sink);
+            hi = counted(&u.pert_align, add_directed(hi, &sf, th, &f, true), sink);
+            sf = f;
+        }
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod fast_equals_exact {
+    use super::*;
+    use crate::arch::ArchConfig;
+    use crate::datapath::w4::{EventLog, Factor, Mant};
+    use proptest::prelude::*;
+    use vv_fixed::{DatapathRegistry, Overflow, Rounding};
+
+    fn arb_word() -> impl Strategy<Value = QFormat> {
+        (2u8..=64, -20i8..=40, any::<bool>()).prop_map(|(t, f, wrap)| {
+            let o = if wrap {
+                Overflow::Wrap
+            } else {
+                Overflow::Saturate
+            };
+            let f = f.min(t as i8 - 1);
+            QFormat::new(t, f, true, Rounding::Truncate, o).unwrap()
+        })
+    }
+
+    /// A factor end from raw draws: unbounded, zero or a mantissa of `pf` bits.
+    fn factor_of(pf: u32, (m, kind, e, neg): (u64, u8, i32, bool)) -> Factor {
+        let top = 1u64 << (pf - 1);
+        match kind {
+            0 => Factor::Unbounded { neg },
+            1 => Factor::Finite {
+                mag: Mant::ZERO,
+                neg,
+            },
+            _ => Factor::Finite {
+                mag: Mant {
+                    m: (top | (m & (top - 1))) as i64,
+                    e,
+                },
+                neg,
+            },
+        }
+    }
+
+    /// A raw value of a word of `t` bits, of a random length (so every mantissa shift occurs).
+    fn raw_of(v: i64, len: u32, t: u8) -> i128 {
+        let len = len.min(t as u32);
+        if len == 0 {
+            0
+        } else {
+            (v >> (64 - len)) as i128
+        }
+    }
+
+    proptest! {
+        /// The prepared adder equals `add_directed` (alignment, outward rounding, saturation
+        /// and wrapping) on random formats and operands at and beyond their ends.
+        #[test]
+        fn prepared_adder_is_add_directed(fa in arb_word(), out in arb_word(), a in any::<i64>(), b in any::<i64>(),
+                                          la in 0u32..=64, lb in 0u32..=64, up in any::<bool>()) {
+            let op = AddDirected::new(&fa, &out);
+            let a = raw_of(a, la, fa.total_bits);
+            let b = raw_of(b, lb, out.total_bits);
+            for (x, y) in [(a, b), (fa.min_raw(), out.min_raw()), (fa.max_raw(), out.max_raw()), (a, out.max_raw()), (fa.min_raw(), b)] {
+                prop_assert_eq!(op.apply(x, y, up), add_directed(x, &fa, y, &out, up));
+                prop_assert_eq!(op.same_format().apply(y, y, up), add_directed(y, &out, y, &out, up));
+                prop_assert_eq!(AddDirected::new(&out, &out).apply(y, b, up), add_directed(y, &out, b, &out, up));
+            }
+        }
+
+        /// The perturbation term on 64-bit words gives the i128 code's word and counts the
+        /// same events, on every mantissa width, random pert_align words (saturating and
+        /// wrapping), random operands and exponents.
+        #[test]
+        fn perturbation_term_equals_the_i128_code(p in 4u8..=30, pf in 4u8..=30, out in arb_word(),
+                                                 x in any::<i64>(), len in 0u32..=64, x_frac in -20i32..40,
+                                                 k in -40i32..40, k0 in -40i32..40, up in any::<bool>(),
+                                                 draws in prop::collection::vec((any::<u64>(), 0u8..8, -30i32..30, any::<bool>()), 8)) {
+            let mut arch = ArchConfig::baseline();
+            arch.datapath.pert = QFormat::unsigned(p, p as i8);
+            arch.datapath.pert_factor = QFormat::unsigned(pf, pf as i8);
+            arch.datapath.pert_align = out;
+            let mut reg = DatapathRegistry::new();
+            let u = Units::new(&arch.datapath, &mut reg).unwrap();
+            let x = raw_of(x, len, 64);
+            for &d in &draws {
+                let f = factor_of(pf as u32, d);
+                let (mut fast, mut slow) = (EventLog::default(), EventLog::default());
+                let a = perturbation_term(x, x_frac, k, f, up, k0, &u, &mut fast);
+                let b = exact::perturbation_term(x, x_frac, k, f, up, k0, &u, &mut slow);
+                prop_assert_eq!(a, b, "{:?}", f);
+                prop_assert_eq!(&fast, &slow);
+            }
+        }
+
+        /// The free form's range equals the i128 code's (words and events) over random
+        /// descents with up to three perturbations, baseline and narrow words, widened or not.
+        #[test]
+        fn free_form_range_equals_the_i128_code(l in arb_local(), perts in prop::collection::vec(arb_local(), 0..=3),
+                                                path in prop::collection::vec(arb_half(), 0..12),
+                                                narrow in any::<bool>(), widen in any::<bool>(),
+                                                amps in prop::collection::vec((-50.0f64..50.0, 0.0f64..4.0, any::<bool>()), 3)) {
+            let arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            let (u, mut reg) = units(&arch);
+            let mut q: Vec<FxQuadric> = std::iter::once(&l).chain(&perts).map(|x| quantise(x, &u, &mut reg)).collect();
+            let factors: Vec<(Factor, Factor)> = amps[..perts.len()].iter().map(|&(a, w, inf)| {
+                let hi = if inf { f64::INFINITY.copysign(a) } else { a * (1.0 + w) };
+                let (lo, hi) = if a < 0.0 { (hi, a) } else { (a, hi) };
+                crate::datapath::w4::factors_of_f64(lo, hi, &u)
+            }).collect();
+            for h in std::iter::once(None).chain(path.iter().map(Some)) {
+                if let Some(h) = h {
+                    for x in q.iter_mut() {
+                        *x = child(x, *h, &u, &mut reg);
+                    }
+                }
+                let (mut fast, mut slow) = (EventLog::default(), EventLog::default());
+                let a = free_form_range_widened(&q, &factors, widen, &u, &mut fast);
+                let b = exact::free_form_range_widened(&q, &factors, widen, &u, &mut slow);
+                prop_assert_eq!(a, b);
+                prop_assert_eq!(&fast, &slow);
+            }
+        }
+    }
+
+    fn units(arch: &ArchConfig) -> (Units, DatapathRegistry) {
+        let mut reg = DatapathRegistry::new();
+        let u = Units::new(&arch.datapath, &mut reg).unwrap();
+        (u, reg)
+    }
+
+    fn arb_local() -> impl Strategy<Value = vv_ref::LocalQuadric> {
+        (
+            prop::array::uniform6(-100.0f64..100.0),
+            prop::array::uniform3(-100.0f64..100.0),
+            -100.0f64..100.0,
+        )
+            .prop_map(|(a, b, c)| vv_ref::LocalQuadric { a, b, c })
+    }
+
+    fn arb_half() -> impl Strategy<Value = [Half; 3]> {
+        (0usize..8).prop_map(|oct| {
+            let s = |bit: usize| {
+                if oct >> bit & 1 == 1 {
+                    Half::Upper
+                } else {
+                    Half::Lower
+                }
+            };
+            [s(0), s(1), s(2)]
+        })
     }
 }

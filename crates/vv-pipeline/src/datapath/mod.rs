@@ -105,6 +105,9 @@ pub struct Ops {
     pub child64: bool,
     /// The interval adders' lo/hi: coefficient words rounded outward into `bounds`.
     pub bounds_dir: evaluator::Directed,
+    /// The free form's first perturbation adder: a `bounds` word plus a `pert_align` term,
+    /// rounded outward into `pert_align` (the later ones add `pert_align` words).
+    pub pert_add: evaluator::AddDirected,
     /// Address generation: (pixel centre, one fraction bit) × texpos, texpos + texpos,
     /// depth × texpos.
     pub pos_half: Mul,
@@ -162,6 +165,7 @@ impl Ops {
             ),
             child64: c.coeff.total_bits as u32 - c.coeff.signed as u32 <= 57,
             bounds_dir: evaluator::Directed::new(&c.coeff, &c.bounds),
+            pert_add: evaluator::AddDirected::new(&c.bounds, &c.pert_align),
             pos_half: Mul::new(&QFormat::signed(40, 1), &c.texpos, &c.texpos),
             pos_add: Add::new(&c.texpos, &c.texpos, &c.texpos),
             pos_depth: Mul::new(&c.depth, &c.texpos, &c.texpos),
