@@ -50,6 +50,14 @@ impl DpCounters {
         }
     }
 
+    /// Counts `n` results at once, none of them overflowed, `inexact` of
+    /// them inexact: the same counts as recording each.
+    #[inline(always)]
+    pub fn record_exact(&mut self, n: u64, inexact: u64) {
+        self.ops += n;
+        self.inexact += inexact;
+    }
+
     /// Adds another set of counts (e.g. from a worker thread).
     pub fn merge(&mut self, o: &DpCounters) {
         self.ops += o.ops;
@@ -103,6 +111,20 @@ impl DpRange {
         self.or_bits |= a;
     }
 
+    /// Adds several result words at once (raw words of a format of at most
+    /// 64 bits): the same range as recording each of them.
+    #[inline(always)]
+    pub fn record_words(&mut self, raws: &[i64]) {
+        let (mut mx, mut mn, mut or) = (self.max_abs_raw, self.min_nonzero_m1, self.or_bits);
+        for &r in raws {
+            let a = r.unsigned_abs();
+            mx = mx.max(a);
+            mn = mn.min(a.wrapping_sub(1));
+            or |= a;
+        }
+        (self.max_abs_raw, self.min_nonzero_m1, self.or_bits) = (mx, mn, or);
+    }
+
     /// The range of the union of both sets of results.
     pub fn merge(&mut self, o: &DpRange) {
         self.max_abs_raw = self.max_abs_raw.max(o.max_abs_raw);
@@ -142,6 +164,22 @@ pub trait EventSink {
     /// check the unit's error inside the pipeline.
     #[inline(always)]
     fn lut(&mut self, _dp: DpId, _input: i128, _output: i128) {}
+
+    /// Several results of datapath `dp` at once, none of them overflowed:
+    /// `raws[i]` (a raw word of the datapath's format), inexact when bit i of
+    /// `inexact` is set. The same as [`EventSink::record`] of each word in
+    /// order, which is what the default does; a counting sink adds them in
+    /// one step (counts are sums, the range a max, min and OR).
+    #[inline(always)]
+    fn record_words(&mut self, dp: DpId, raws: &[i64], inexact: u32, mode: Overflow) {
+        for (i, &r) in raws.iter().enumerate() {
+            let st = Status {
+                overflow: false,
+                inexact: inexact >> i & 1 == 1,
+            };
+            self.record(dp, r as i128, st, mode);
+        }
+    }
 }
 
 /// Counts everything into one counter set, whatever the datapath.
@@ -149,6 +187,11 @@ impl EventSink for DpCounters {
     #[inline]
     fn record(&mut self, _dp: DpId, _raw: i128, st: Status, mode: Overflow) {
         DpCounters::record(self, st, mode);
+    }
+
+    #[inline(always)]
+    fn record_words(&mut self, _dp: DpId, raws: &[i64], inexact: u32, _mode: Overflow) {
+        self.record_exact(raws.len() as u64, inexact.count_ones() as u64);
     }
 }
 
@@ -159,6 +202,9 @@ pub struct NoCount;
 impl EventSink for NoCount {
     #[inline]
     fn record(&mut self, _: DpId, _: i128, _: Status, _: Overflow) {}
+
+    #[inline(always)]
+    fn record_words(&mut self, _: DpId, _: &[i64], _: u32, _: Overflow) {}
 }
 
 /// Both sinks see every event (e.g. a registry and a test's observer).
@@ -174,6 +220,12 @@ impl<A: EventSink, B: EventSink> EventSink for (A, B) {
         self.0.lut(dp, input, output);
         self.1.lut(dp, input, output);
     }
+
+    #[inline]
+    fn record_words(&mut self, dp: DpId, raws: &[i64], inexact: u32, mode: Overflow) {
+        self.0.record_words(dp, raws, inexact, mode);
+        self.1.record_words(dp, raws, inexact, mode);
+    }
 }
 
 /// A sink borrowed mutably is a sink.
@@ -186,6 +238,11 @@ impl<T: EventSink + ?Sized> EventSink for &mut T {
     #[inline]
     fn lut(&mut self, dp: DpId, input: i128, output: i128) {
         (**self).lut(dp, input, output);
+    }
+
+    #[inline(always)]
+    fn record_words(&mut self, dp: DpId, raws: &[i64], inexact: u32, mode: Overflow) {
+        (**self).record_words(dp, raws, inexact, mode);
     }
 }
 
@@ -467,6 +524,15 @@ impl EventSink for DatapathRegistry {
         if let Some(s) = self.slots.get_mut(dp.0 as usize) {
             s.counters.record(st, mode);
             s.range.record(raw);
+        }
+    }
+
+    #[inline(always)]
+    fn record_words(&mut self, dp: DpId, raws: &[i64], inexact: u32, _mode: Overflow) {
+        if let Some(s) = self.slots.get_mut(dp.0 as usize) {
+            s.counters
+                .record_exact(raws.len() as u64, inexact.count_ones() as u64);
+            s.range.record_words(raws);
         }
     }
 }

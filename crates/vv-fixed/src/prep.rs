@@ -170,6 +170,77 @@ impl Requant {
         }
     }
 
+    /// Rounds several values at once (up to 32), for a site whose results are then counted
+    /// together (`EventSink::record_words`): `out[i]` is the word [`Requant::apply_i64`] gives
+    /// for `v[i]`, and the result is the mask of the inexact ones (bit i for word i) — when
+    /// every value takes the 64-bit path and none overflows. Otherwise `None` (`out` then
+    /// holds nothing useful), and the caller takes the per-word path, which also counts the
+    /// overflow. The rounding mode is chosen once for all the words.
+    #[inline(always)]
+    pub fn apply_words<const N: usize>(&self, v: &[i64; N], out: &mut [i64; N]) -> Option<u32> {
+        const { assert!(N <= 32) };
+        match self.shift {
+            // The child update's shift (three extra fraction bits), with the shift constant.
+            Shift::Right(3) => self.right_rounding(v, out, 3),
+            Shift::Right(n) => self.right_rounding(v, out, n),
+            _ => {
+                let mut mask = 0;
+                for i in 0..N {
+                    let (r, st) = self.apply64(v[i])?;
+                    if st.overflow {
+                        return None;
+                    }
+                    out[i] = r as i64;
+                    mask |= (st.inexact as u32) << i;
+                }
+                Some(mask)
+            }
+        }
+    }
+
+    /// [`Requant::apply_words`] for a right shift by `n`, the rounding mode chosen once.
+    #[inline(always)]
+    fn right_rounding<const N: usize>(
+        &self,
+        v: &[i64; N],
+        out: &mut [i64; N],
+        n: u32,
+    ) -> Option<u32> {
+        match self.rounding {
+            Rounding::Truncate => self.right_words(v, out, n, |_, _, _| false),
+            Rounding::HalfUp => self.right_words(v, out, n, |rem, half, _| rem >= half),
+            // rem > half, or rem = half with q odd: one compare (rem < 2^n, so
+            // rem + 1 > half exactly when rem ≥ half).
+            Rounding::HalfEven => {
+                self.right_words(v, out, n, |rem, half, q| rem + (q as u64 & 1) > half)
+            }
+        }
+    }
+
+    /// [`Requant::apply_words`] for a right shift by `n`, with the rounding's round-up test.
+    #[inline(always)]
+    fn right_words<const N: usize>(
+        &self,
+        v: &[i64; N],
+        out: &mut [i64; N],
+        n: u32,
+        up: impl Fn(u64, u64, i64) -> bool,
+    ) -> Option<u32> {
+        let low = (1u64 << n) - 1;
+        let half = 1u64 << (n - 1);
+        let mut mask = 0;
+        let mut outside = false;
+        for i in 0..N {
+            let q = v[i] >> n;
+            let rem = (v[i] as u64) & low;
+            let r = q + up(rem, half, q) as i64;
+            outside |= r < self.min || r > self.max;
+            mask |= ((rem != 0) as u32) << i;
+            out[i] = r;
+        }
+        (!outside).then_some(mask)
+    }
+
     /// The exact path (out of line: the hot code stays small).
     #[cold]
     #[inline(never)]

@@ -323,3 +323,79 @@ fn prepared_extreme_words_agree() {
     )
     .is_fast());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 1024, ..ProptestConfig::default() })]
+
+    /// `Requant::apply_words` (ten words rounded at once, the child update's path) gives,
+    /// when it answers, each word and inexact flag `apply_i64` gives, and answers exactly
+    /// when every word takes the 64-bit path without overflow; and ten words recorded at
+    /// once (`EventSink::record_words`) leave a registry's counters and range, and a plain
+    /// counter set, as recording them one by one does.
+    #[test]
+    fn batched_words_equal_word_by_word(
+        t in 1u8..=64, signed in any::<bool>(), r in rounding(), o in overflow(),
+        frac in -20i8..=40, shift in prop_oneof![Just(3u32), 0u32..70], sel in any::<[u8; 10]>(),
+        raw in any::<[i64; 10]>(),
+    ) {
+        let out = QFormat::new(t, frac, signed, r, o).unwrap();
+        let fine = QFormat::signed(64, (frac as i32 + shift as i32).min(120) as i8);
+        let op = prep::Requant::requantise(&fine, &out);
+        // Values around the result range scaled back by the shift, half-way cases, edges.
+        let n = shift.min(62);
+        let mut v = [0i64; 10];
+        for i in 0..10 {
+            let edge = |x: i128| (x << n).clamp(i64::MIN as i128, i64::MAX as i128) as i64;
+            v[i] = match sel[i] % 8 {
+                0 => edge(out.max_raw()),
+                1 => edge(out.min_raw()),
+                2 => edge(out.max_raw() + 1),
+                3 => edge(out.min_raw() - 1),
+                4 if n > 0 => ((raw[i] >> n) << n) + (1i64 << (n - 1)),
+                5 => raw[i] >> (sel[i] as u32 % 64),
+                6 => 0,
+                _ => raw[i],
+            };
+        }
+        let want: Vec<(i128, vv_fixed::Status)> = v.iter().map(|&x| op.apply_i64(x)).collect();
+        let mut got = [0i64; 10];
+        match op.apply_words(&v, &mut got) {
+            Some(mask) => {
+                prop_assert!(op.is_fast());
+                for i in 0..10 {
+                    prop_assert!(!want[i].1.overflow);
+                    prop_assert_eq!(got[i] as i128, want[i].0);
+                    prop_assert_eq!(mask >> i & 1 == 1, want[i].1.inexact);
+                }
+                prop_assert_eq!(mask >> 10, 0);
+                let mut one = vv_fixed::DatapathRegistry::new();
+                let dp = one.register("x", out).unwrap();
+                let mut all = one.clone();
+                let (mut c1, mut c2) = (vv_fixed::DpCounters::default(), vv_fixed::DpCounters::default());
+                use vv_fixed::EventSink;
+                for w in &want {
+                    dp.count(w.0, w.1, &mut one);
+                    dp.count(w.0, w.1, &mut c1);
+                }
+                all.record_words(dp.id, &got, mask, out.overflow);
+                c2.record_words(dp.id, &got, mask, out.overflow);
+                prop_assert_eq!(one.counters(dp.id), all.counters(dp.id));
+                prop_assert_eq!(one.range(dp.id), all.range(dp.id));
+                prop_assert_eq!(c1, c2);
+                // The default (per-word) forwarding of a pair of sinks agrees too.
+                let (mut p1, mut p2) = ((one.clone(), vv_fixed::NoCount), (all.clone(), vv_fixed::NoCount));
+                p1.record_words(dp.id, &got, mask, out.overflow);
+                for w in &want {
+                    dp.count(w.0, w.1, &mut p2);
+                }
+                prop_assert_eq!(p1.0.range(dp.id), p2.0.range(dp.id));
+                prop_assert_eq!(p1.0.counters(dp.id), p2.0.counters(dp.id));
+            }
+            None => {
+                // Only when a word overflowed or the site is not on the 64-bit path (the
+                // shift here is always to the right, which the 64-bit path takes whole).
+                prop_assert!(!op.is_fast() || want.iter().any(|w| w.1.overflow));
+            }
+        }
+    }
+}

@@ -581,7 +581,7 @@ impl<'a> Setup<'a> {
         id: usize,
         w4: Option<&W4Range>,
         sink: &mut S,
-        out: &mut [(Factor, Factor); vv_scene::MAX_PERTURBATIONS],
+        out: &mut [(Factor, Factor)],
     ) -> usize {
         let amps = &self.amps[id];
         for (i, a) in amps.iter().enumerate() {
@@ -605,10 +605,18 @@ impl<'a> Setup<'a> {
     ) -> Class {
         n.tests += 1;
         n.quadric_bounds += q.len() as u64;
-        // On the stack: this runs once per node×object test.
-        let mut factors = [(Factor::ZERO, Factor::ZERO); vv_scene::MAX_PERTURBATIONS];
-        let k = self.factors(e.id, w4, sink, &mut factors);
-        let (lo, hi) = ev::free_form_range_widened(q, &factors[..k], widen, &self.u, sink);
+        // On the stack: this runs once per node×object test, so the usual few perturbations
+        // take a short array (clearing the longest one cost more than filling it).
+        const FEW: usize = 4;
+        let (lo, hi) = if self.amps[e.id].len() <= FEW {
+            let mut factors = [(Factor::ZERO, Factor::ZERO); FEW];
+            let k = self.factors(e.id, w4, sink, &mut factors);
+            ev::free_form_range_widened(q, &factors[..k], widen, &self.u, sink)
+        } else {
+            let mut factors = [(Factor::ZERO, Factor::ZERO); vv_scene::MAX_PERTURBATIONS];
+            let k = self.factors(e.id, w4, sink, &mut factors);
+            ev::free_form_range_widened(q, &factors[..k], widen, &self.u, sink)
+        };
         ev::classify(lo, hi)
     }
 

@@ -224,11 +224,19 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
     exact[9] = c8;
     let mut out = [0i64; 10];
     let mut err = q.err;
-    for k in 0..10 {
-        let (r, st) = u.ops.child_round.apply_i64(exact[k]);
-        u.coeff.count(r, st, sink);
-        err += WEIGHT[k] * st.inexact as u64;
-        out[k] = r as i64;
+    if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut out) {
+        // The usual case, no word overflowed: the ten results counted in one step (the same
+        // counts and range as one by one), the error bound by the weights of the inexact
+        // ones (1 each, 2 for the cross terms xy, xz, yz: bits 3 to 5).
+        sink.record_words(u.coeff.id, &out, inexact, u.coeff.fmt.overflow);
+        err += (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+    } else {
+        for k in 0..10 {
+            let (r, st) = u.ops.child_round.apply_i64(exact[k]);
+            u.coeff.count(r, st, sink);
+            err += WEIGHT[k] * st.inexact as u64;
+            out[k] = r as i64;
+        }
     }
     let err = err.min(ERR_MAX);
     if u.cfg.renormalise {
@@ -352,7 +360,15 @@ pub fn bounds_widened<S: EventSink>(
         let neg: i64 = a[..3].iter().map(|&v| v.min(0)).sum();
         let pos: i64 = a[..3].iter().map(|&v| v.max(0)).sum();
         let c = q.c as i64;
-        ((c + neg - spread) as i128, (c + pos + spread) as i128)
+        let (lo, hi) = (c + neg - spread, c + pos + spread);
+        let d = &u.ops.bounds_dir;
+        if let (Some((l, il)), Some((h, ih))) = (d.apply64(lo, false), d.apply64(hi, true)) {
+            // Neither end overflowed: both counted in one step.
+            let inexact = il as u32 | (ih as u32) << 1;
+            sink.record_words(u.bounds.id, &[l, h], inexact, u.bounds.fmt.overflow);
+            return (l as i128, h as i128);
+        }
+        (lo as i128, hi as i128)
     } else {
         let a = &q.a;
         let mut spread = 0i128;
@@ -381,6 +397,46 @@ pub fn bounds_widened<S: EventSink>(
 /// formats; the format's `rounding` field is required to be `Truncate` (= toward −∞) for
 /// the words that use this (`arch.rs`).
 pub fn directed(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status) {
+    // The 64-bit path (formats of fewer than 64 bits, shifts inside an i64, no overflow),
+    // without preparing the i128 range first; anything else as [`Directed`] does it.
+    let d = vf.frac_bits as i32 - out.frac_bits as i32;
+    let t = out.total_bits as u32;
+    if let Ok(x) = i64::try_from(v) {
+        if (1..64).contains(&t) && d.unsigned_abs() <= 62 {
+            let r = if d <= 0 {
+                let n = d.unsigned_abs();
+                (x.unsigned_abs().leading_zeros() > n).then_some((x << n, false))
+            } else {
+                let m = (1i64 << d) - 1;
+                let s = if up { x.checked_add(m) } else { Some(x) };
+                s.map(|s| (s >> d, x & m != 0))
+            };
+            if let Some((w, inexact)) = r {
+                let fits = if out.signed {
+                    let top = w >> (t - 1);
+                    top == 0 || top == -1
+                } else {
+                    w >> t == 0
+                };
+                if fits {
+                    return (
+                        w as i128,
+                        Status {
+                            overflow: false,
+                            inexact,
+                        },
+                    );
+                }
+            }
+        }
+    }
+    Directed::new(vf, out).apply_wide(v, up)
+}
+
+/// [`directed`] written out on i128 words, the reference the prepared [`Directed`] (and so
+/// [`directed`]) is tested against.
+#[cfg(test)]
+fn directed_reference(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status) {
     let d = vf.frac_bits as i32 - out.frac_bits as i32;
     if d <= 0 {
         // A finer output: an exact left shift (clamped far beyond any word, so it overflows).
@@ -415,15 +471,22 @@ pub struct Directed {
     d: i32,
     min: i128,
     max: i128,
+    /// `out`'s range clamped to i64 (a 64-bit unsigned maximum becomes `i64::MAX`: every
+    /// non-negative i64 is then in range), for the 64-bit path.
+    min64: i64,
+    max64: i64,
     out: QFormat,
 }
 
 impl Directed {
     pub fn new(vf: &QFormat, out: &QFormat) -> Directed {
+        let (min, max) = (out.min_raw(), out.max_raw());
         Directed {
             d: vf.frac_bits as i32 - out.frac_bits as i32,
-            min: out.min_raw(),
-            max: out.max_raw(),
+            min,
+            max,
+            min64: min.max(i64::MIN as i128) as i64,
+            max64: max.min(i64::MAX as i128) as i64,
             out: *out,
         }
     }
@@ -431,6 +494,50 @@ impl Directed {
     /// `directed(v, vf, out, up)`.
     #[inline]
     pub fn apply(&self, v: i128, up: bool) -> (i128, Status) {
+        if let Ok(x) = i64::try_from(v) {
+            if let Some((w, inexact)) = self.apply64(x, up) {
+                return (
+                    w as i128,
+                    Status {
+                        overflow: false,
+                        inexact,
+                    },
+                );
+            }
+        }
+        self.apply_wide(v, up)
+    }
+
+    /// The 64-bit path of [`Directed::apply`]: the word and whether it is inexact, when the
+    /// shift of `v` stays inside an i64 and the result is in `out`'s range (no overflow);
+    /// None otherwise ([`Directed::apply`] then takes the i128 path, which also resolves the
+    /// overflow).
+    #[inline(always)]
+    pub fn apply64(&self, v: i64, up: bool) -> Option<(i64, bool)> {
+        let (w, inexact) = if self.d <= 0 {
+            // Exact left shift: |v| < 2^(63 − n) keeps it inside an i64 (and far from the
+            // i128 path's clamp at 2^125).
+            let n = self.d.unsigned_abs();
+            if n >= 63 || v.unsigned_abs().leading_zeros() <= n {
+                return None;
+            }
+            (v << n, false)
+        } else {
+            if self.d > 62 {
+                return None;
+            }
+            let d = self.d as u32;
+            let m = (1i64 << d) - 1;
+            let t = if up { v.checked_add(m)? } else { v };
+            (t >> d, v & m != 0)
+        };
+        (w >= self.min64 && w <= self.max64).then_some((w, inexact))
+    }
+
+    /// [`Directed::apply`] on i128 words (out of line).
+    #[cold]
+    #[inline(never)]
+    fn apply_wide(&self, v: i128, up: bool) -> (i128, Status) {
         let (w, inexact) = if self.d <= 0 {
             let n = (-self.d) as u32;
             let w = if v == 0 {
@@ -820,8 +927,15 @@ mod tests {
             let out = QFormat::new(t, ofrac, signed, vv_fixed::Rounding::Truncate, o).unwrap();
             let vf = QFormat::signed(64, vfrac);
             let op = Directed::new(&vf, &out);
-            for x in [v as i128, (v as i128) >> k.min(63), (v as i128) << k.min(60), out.min_raw(), out.max_raw(), 0] {
-                prop_assert_eq!(op.apply(x, up), directed(x, &vf, &out, up));
+            for x in [v as i128, (v as i128) >> k.min(63), (v as i128) << k.min(60), out.min_raw(), out.max_raw(), 0,
+                      out.min_raw() - 1, out.max_raw() + 1, i64::MAX as i128, i64::MIN as i128] {
+                let want = directed_reference(x, &vf, &out, up);
+                prop_assert_eq!(op.apply(x, up), want);
+                prop_assert_eq!(directed(x, &vf, &out, up), want);
+                // The 64-bit path, where it answers, answers the same (never an overflow).
+                if let Some((w, inexact)) = i64::try_from(x).ok().and_then(|x| op.apply64(x, up)) {
+                    prop_assert_eq!((w as i128, false, inexact), (want.0, want.1.overflow, want.1.inexact));
+                }
             }
         }
 
@@ -830,10 +944,18 @@ mod tests {
         /// status counts, error bound and ranges.
         #[test]
         fn child_i64_equals_child_i128(l in arb_local(), path in prop::collection::vec(arb_half(), 1..24),
-                                       narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58) {
+                                       narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58,
+                                       mode in 0u8..6) {
             let mut arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
             arch.datapath.renormalise = renorm;
             arch.datapath.coeff.total_bits = bits;
+            // Every rounding and overflow mode of the coefficient word (each its own batched
+            // rounding in `Requant::apply_words`).
+            let c = &mut arch.datapath.coeff;
+            c.rounding = [vv_fixed::Rounding::Truncate, vv_fixed::Rounding::HalfUp, vv_fixed::Rounding::HalfEven][mode as usize % 3];
+            if mode >= 3 {
+                c.overflow = vv_fixed::Overflow::Wrap;
+            }
             let (u, mut reg) = units(&arch);
             prop_assert!(u.ops.child64);
             let mut wide = u.clone();
@@ -851,6 +973,11 @@ mod tests {
             let c64 = r64.counters(u.coeff.id).unwrap();
             let c128 = r128.counters(u.coeff.id).unwrap();
             prop_assert_eq!(c64, c128);
+            // The words counted in one step (`record_words`) leave the same ranges, and the
+            // interval adders the same counts, as counting each word.
+            prop_assert_eq!(r64.range(u.coeff.id), r128.range(u.coeff.id));
+            prop_assert_eq!(r64.counters(u.bounds.id), r128.counters(u.bounds.id));
+            prop_assert_eq!(r64.range(u.bounds.id), r128.range(u.bounds.id));
         }
     }
 
