@@ -196,6 +196,9 @@ impl Node {
 #[derive(Debug, Default)]
 pub struct NodePool {
     free: Vec<Node>,
+    /// Scratch of an expansion: the children's shared A' of each quadric of the node
+    /// (`evaluator::shared_a`), kept here so that it is allocated once.
+    shared: Vec<ev::SharedA>,
 }
 
 impl NodePool {
@@ -536,6 +539,7 @@ impl<'a> Setup<'a> {
         let n = nodes.min((16 << 20) / bytes.max(1)).max(1);
         let mut pool = NodePool {
             free: Vec::with_capacity(nodes),
+            shared: Vec::with_capacity(quads),
         };
         for _ in 0..n {
             pool.free.push(Node {
@@ -769,6 +773,18 @@ impl<'a> Setup<'a> {
             &[Half::Lower, Half::Upper]
         };
         let half_size = if pixel { 1 } else { node.size / 2 };
+        // A' = SAS is the same for every child (the halved axes are): rounded once per
+        // quadric here, counted by each child as `ev::child` would.
+        let halved = [!pixel, !pixel, zs[0] != Half::Keep];
+        let mut shared = std::mem::take(&mut pool.shared);
+        shared.clear();
+        for e in &node.objs {
+            shared.extend(
+                node.quadrics(e)
+                    .iter()
+                    .map(|q| ev::shared_a(q, halved, &self.u)),
+            );
+        }
         for &sz in zs {
             for &sy in xys {
                 for &sx in xys {
@@ -786,12 +802,14 @@ impl<'a> Setup<'a> {
                     let mut child = pool.take();
                     (child.x0, child.y0, child.size, child.z0, child.z1) =
                         (x0, y0, half_size, z0, z1);
+                    let mut k = 0;
                     for e in &node.objs {
                         let q = node.quadrics(e);
                         n.coeff_updates += 10 * q.len() as u64;
                         let start = child.quads.len() as u32;
                         for fq in q {
-                            let c = ev::child(fq, [sx, sy, sz], &self.u, sink);
+                            let c = ev::child_shared(fq, &shared[k], [sx, sy, sz], &self.u, sink);
+                            k += 1;
                             child
                                 .quads
                                 .push(if to_ray { ev::centre_ray(&c) } else { c });
@@ -802,6 +820,7 @@ impl<'a> Setup<'a> {
                 }
             }
         }
+        pool.shared = shared;
     }
 
     fn leaf<S: EventSink>(

@@ -238,11 +238,22 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
             out[k] = r as i64;
         }
     }
+    finish_i64(&out, q.exp, err, u, sink)
+}
+
+/// The end of the child update on i64 words: the error bound clamped and the words
+/// renormalised — the usual case a left shift to the target bit (exact, and the words stay
+/// below 2^target); a right shift after growth rounds and is counted in [`renormalise`].
+#[inline(always)]
+fn finish_i64<S: EventSink>(
+    out: &[i64; 10],
+    exp: i32,
+    err: u64,
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
     let err = err.min(ERR_MAX);
     if u.cfg.renormalise {
-        // `renormalise` on the i64 words: the usual case, a left shift to the target bit
-        // (exact, and the words stay below 2^target); a right shift after growth rounds and
-        // is counted there.
         let len = 64
             - out
                 .iter()
@@ -256,15 +267,100 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
             } else {
                 (err << n).min(ERR_MAX)
             };
-            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), q.exp + n as i32, err);
+            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), exp + n as i32, err);
         }
-        let c = FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err);
+        let c = FxQuadric::from_coefs(out.map(|x| x as i128), exp, err);
         if len > target {
             return renormalise(&c, u, sink);
         }
         return c;
     }
-    FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err)
+    FxQuadric::from_coefs(out.map(|x| x as i128), exp, err)
+}
+
+/// The part of the child update every child of one expansion shares: A' = SAS depends only
+/// on which axes are halved (the same for all children of an expansion), not on σ. Made once
+/// per quadric and expansion by [`shared_a`], rounded but not counted: each child counts
+/// its ten words when it is made ([`child_shared`]), so the events stay those of [`child`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SharedA {
+    /// A' rounded into the coefficient word (xx, yy, zz, xy, xz, yz).
+    words: [i64; 6],
+    /// Bit i set: word i inexact.
+    inexact: u32,
+    /// The halved axes it was made for.
+    halved: [bool; 3],
+    /// Made on the i64 path without overflow (otherwise every child takes [`child`]).
+    ok: bool,
+}
+
+/// [`SharedA`] of quadric `q` for children halved on the axes `halved`.
+#[inline]
+pub fn shared_a(q: &FxQuadric, halved: [bool; 3], u: &Units) -> SharedA {
+    let mut s = SharedA {
+        halved,
+        ..SharedA::default()
+    };
+    if !u.ops.child64 {
+        return s;
+    }
+    let sh = halved.map(|h| h as u32);
+    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    let mut exact = [0i64; 6];
+    for (i, &(j, k)) in pairs.iter().enumerate() {
+        exact[i] = (q.a[i] as i64 * 8) >> (sh[j] + sh[k]);
+    }
+    if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut s.words) {
+        s.inexact = inexact;
+        s.ok = true;
+    }
+    s
+}
+
+/// [`child`] of `q` with `s` = [`shared_a`] of the same quadric (for the halved axes of
+/// `halves`): the same quadric and the same events, in the same order, as [`child`].
+#[inline]
+pub fn child_shared<S: EventSink>(
+    q: &FxQuadric,
+    s: &SharedA,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
+    if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
+        return child(q, halves, u, sink);
+    }
+    let a = q.a.map(|v| v as i64);
+    let qb = q.b.map(|v| v as i64);
+    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+    let two_sigma = halves.map(|h| match h {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    });
+    let sh = s.halved.map(|h| h as u32);
+    // b' and c' at three extra fraction bits, as `child_i64` forms them.
+    let mut exact = [0i64; 4];
+    let mut c8 = q.c as i64 * 8;
+    for j in 0..3 {
+        let t = full[j][0] * two_sigma[0] + full[j][1] * two_sigma[1] + full[j][2] * two_sigma[2];
+        exact[j] = ((t + qb[j]) * 8) >> sh[j];
+        c8 += two_sigma[j] * 2 * (t + 2 * qb[j]);
+    }
+    exact[3] = c8;
+    let mut bc = [0i64; 4];
+    let Some(inexact_bc) = u.ops.child_round.apply_words(&exact, &mut bc) else {
+        // A word overflows: the whole update word by word, as `child` counts it.
+        return child(q, halves, u, sink);
+    };
+    let out = [
+        s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
+        bc[2], bc[3],
+    ];
+    let inexact = s.inexact | inexact_bc << 6;
+    sink.record_words(u.coeff.id, &out, inexact, u.coeff.fmt.overflow);
+    let err = q.err + (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+    finish_i64(&out, q.exp, err, u, sink)
 }
 
 /// Block floating point: shifts all coefficients so the largest one's length is the target
@@ -960,13 +1056,20 @@ mod tests {
             prop_assert!(u.ops.child64);
             let mut wide = u.clone();
             wide.ops.child64 = false;
-            let (mut r64, mut r128) = (reg.clone(), reg.clone());
+            let (mut r64, mut r128, mut rsh) = (reg.clone(), reg.clone(), reg.clone());
             let mut q = quantise(&l, &u, &mut reg);
             let mut p = q;
-            for h in &path {
+            let mut o = q;
+            for (d, h) in path.iter().enumerate() {
+                // The expansion's shared A' (for this child's halved axes, or now and then for
+                // other ones, which `child_shared` must notice) gives the same child too.
+                let halved = if d % 5 == 4 { [true, false, true] } else { h.map(|x| x != Half::Keep) };
+                let sa = shared_a(&o, halved, &u);
+                o = child_shared(&o, &sa, *h, &u, &mut rsh);
                 q = child(&q, *h, &u, &mut r64);
                 p = child(&p, *h, &wide, &mut r128);
                 prop_assert_eq!(q, p);
+                prop_assert_eq!(o, q);
                 prop_assert_eq!(bounds(&q, &u, &mut r64), bounds(&p, &wide, &mut r128));
                 prop_assert_eq!(nominal_bounds(&q, &u, &mut r64), nominal_bounds(&p, &wide, &mut r128));
             }
@@ -978,6 +1081,8 @@ mod tests {
             prop_assert_eq!(r64.range(u.coeff.id), r128.range(u.coeff.id));
             prop_assert_eq!(r64.counters(u.bounds.id), r128.counters(u.bounds.id));
             prop_assert_eq!(r64.range(u.bounds.id), r128.range(u.bounds.id));
+            prop_assert_eq!(rsh.counters(u.coeff.id), r128.counters(u.coeff.id));
+            prop_assert_eq!(rsh.range(u.coeff.id), r128.range(u.coeff.id));
         }
     }
 
