@@ -224,17 +224,36 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
     exact[9] = c8;
     let mut out = [0i64; 10];
     let mut err = q.err;
-    for k in 0..10 {
-        let (r, st) = u.ops.child_round.apply_i64(exact[k]);
-        u.coeff.count(r, st, sink);
-        err += WEIGHT[k] * st.inexact as u64;
-        out[k] = r as i64;
+    if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut out) {
+        // The usual case, no word overflowed: the ten results counted in one step (the same
+        // counts and range as one by one), the error bound by the weights of the inexact
+        // ones (1 each, 2 for the cross terms xy, xz, yz: bits 3 to 5).
+        sink.record_words(u.coeff.id, &out, inexact, u.coeff.fmt.overflow);
+        err += (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+    } else {
+        for k in 0..10 {
+            let (r, st) = u.ops.child_round.apply_i64(exact[k]);
+            u.coeff.count(r, st, sink);
+            err += WEIGHT[k] * st.inexact as u64;
+            out[k] = r as i64;
+        }
     }
+    finish_i64(&out, q.exp, err, u, sink)
+}
+
+/// The end of the child update on i64 words: the error bound clamped and the words
+/// renormalised — the usual case a left shift to the target bit (exact, and the words stay
+/// below 2^target); a right shift after growth rounds and is counted in [`renormalise`].
+#[inline(always)]
+fn finish_i64<S: EventSink>(
+    out: &[i64; 10],
+    exp: i32,
+    err: u64,
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
     let err = err.min(ERR_MAX);
     if u.cfg.renormalise {
-        // `renormalise` on the i64 words: the usual case, a left shift to the target bit
-        // (exact, and the words stay below 2^target); a right shift after growth rounds and
-        // is counted there.
         let len = 64
             - out
                 .iter()
@@ -248,15 +267,100 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
             } else {
                 (err << n).min(ERR_MAX)
             };
-            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), q.exp + n as i32, err);
+            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), exp + n as i32, err);
         }
-        let c = FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err);
+        let c = FxQuadric::from_coefs(out.map(|x| x as i128), exp, err);
         if len > target {
             return renormalise(&c, u, sink);
         }
         return c;
     }
-    FxQuadric::from_coefs(out.map(|x| x as i128), q.exp, err)
+    FxQuadric::from_coefs(out.map(|x| x as i128), exp, err)
+}
+
+/// The part of the child update every child of one expansion shares: A' = SAS depends only
+/// on which axes are halved (the same for all children of an expansion), not on σ. Made once
+/// per quadric and expansion by [`shared_a`], rounded but not counted: each child counts
+/// its ten words when it is made ([`child_shared`]), so the events stay those of [`child`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SharedA {
+    /// A' rounded into the coefficient word (xx, yy, zz, xy, xz, yz).
+    words: [i64; 6],
+    /// Bit i set: word i inexact.
+    inexact: u32,
+    /// The halved axes it was made for.
+    halved: [bool; 3],
+    /// Made on the i64 path without overflow (otherwise every child takes [`child`]).
+    ok: bool,
+}
+
+/// [`SharedA`] of quadric `q` for children halved on the axes `halved`.
+#[inline]
+pub fn shared_a(q: &FxQuadric, halved: [bool; 3], u: &Units) -> SharedA {
+    let mut s = SharedA {
+        halved,
+        ..SharedA::default()
+    };
+    if !u.ops.child64 {
+        return s;
+    }
+    let sh = halved.map(|h| h as u32);
+    let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+    let mut exact = [0i64; 6];
+    for (i, &(j, k)) in pairs.iter().enumerate() {
+        exact[i] = (q.a[i] as i64 * 8) >> (sh[j] + sh[k]);
+    }
+    if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut s.words) {
+        s.inexact = inexact;
+        s.ok = true;
+    }
+    s
+}
+
+/// [`child`] of `q` with `s` = [`shared_a`] of the same quadric (for the halved axes of
+/// `halves`): the same quadric and the same events, in the same order, as [`child`].
+#[inline]
+pub fn child_shared<S: EventSink>(
+    q: &FxQuadric,
+    s: &SharedA,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
+    if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
+        return child(q, halves, u, sink);
+    }
+    let a = q.a.map(|v| v as i64);
+    let qb = q.b.map(|v| v as i64);
+    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+    let two_sigma = halves.map(|h| match h {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    });
+    let sh = s.halved.map(|h| h as u32);
+    // b' and c' at three extra fraction bits, as `child_i64` forms them.
+    let mut exact = [0i64; 4];
+    let mut c8 = q.c as i64 * 8;
+    for j in 0..3 {
+        let t = full[j][0] * two_sigma[0] + full[j][1] * two_sigma[1] + full[j][2] * two_sigma[2];
+        exact[j] = ((t + qb[j]) * 8) >> sh[j];
+        c8 += two_sigma[j] * 2 * (t + 2 * qb[j]);
+    }
+    exact[3] = c8;
+    let mut bc = [0i64; 4];
+    let Some(inexact_bc) = u.ops.child_round.apply_words(&exact, &mut bc) else {
+        // A word overflows: the whole update word by word, as `child` counts it.
+        return child(q, halves, u, sink);
+    };
+    let out = [
+        s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
+        bc[2], bc[3],
+    ];
+    let inexact = s.inexact | inexact_bc << 6;
+    sink.record_words(u.coeff.id, &out, inexact, u.coeff.fmt.overflow);
+    let err = q.err + (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+    finish_i64(&out, q.exp, err, u, sink)
 }
 
 /// Block floating point: shifts all coefficients so the largest one's length is the target
@@ -352,7 +456,15 @@ pub fn bounds_widened<S: EventSink>(
         let neg: i64 = a[..3].iter().map(|&v| v.min(0)).sum();
         let pos: i64 = a[..3].iter().map(|&v| v.max(0)).sum();
         let c = q.c as i64;
-        ((c + neg - spread) as i128, (c + pos + spread) as i128)
+        let (lo, hi) = (c + neg - spread, c + pos + spread);
+        let d = &u.ops.bounds_dir;
+        if let (Some((l, il)), Some((h, ih))) = (d.apply64(lo, false), d.apply64(hi, true)) {
+            // Neither end overflowed: both counted in one step.
+            let inexact = il as u32 | (ih as u32) << 1;
+            sink.record_words(u.bounds.id, &[l, h], inexact, u.bounds.fmt.overflow);
+            return (l as i128, h as i128);
+        }
+        (lo as i128, hi as i128)
     } else {
         let a = &q.a;
         let mut spread = 0i128;
@@ -381,6 +493,46 @@ pub fn bounds_widened<S: EventSink>(
 /// formats; the format's `rounding` field is required to be `Truncate` (= toward −∞) for
 /// the words that use this (`arch.rs`).
 pub fn directed(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status) {
+    // The 64-bit path (formats of fewer than 64 bits, shifts inside an i64, no overflow),
+    // without preparing the i128 range first; anything else as [`Directed`] does it.
+    let d = vf.frac_bits as i32 - out.frac_bits as i32;
+    let t = out.total_bits as u32;
+    if let Ok(x) = i64::try_from(v) {
+        if (1..64).contains(&t) && d.unsigned_abs() <= 62 {
+            let r = if d <= 0 {
+                let n = d.unsigned_abs();
+                (x.unsigned_abs().leading_zeros() > n).then_some((x << n, false))
+            } else {
+                let m = (1i64 << d) - 1;
+                let s = if up { x.checked_add(m) } else { Some(x) };
+                s.map(|s| (s >> d, x & m != 0))
+            };
+            if let Some((w, inexact)) = r {
+                let fits = if out.signed {
+                    let top = w >> (t - 1);
+                    top == 0 || top == -1
+                } else {
+                    w >> t == 0
+                };
+                if fits {
+                    return (
+                        w as i128,
+                        Status {
+                            overflow: false,
+                            inexact,
+                        },
+                    );
+                }
+            }
+        }
+    }
+    Directed::new(vf, out).apply_wide(v, up)
+}
+
+/// [`directed`] written out on i128 words, the reference the prepared [`Directed`] (and so
+/// [`directed`]) is tested against.
+#[cfg(test)]
+fn directed_reference(v: i128, vf: &QFormat, out: &QFormat, up: bool) -> (i128, Status) {
     let d = vf.frac_bits as i32 - out.frac_bits as i32;
     if d <= 0 {
         // A finer output: an exact left shift (clamped far beyond any word, so it overflows).
@@ -415,15 +567,22 @@ pub struct Directed {
     d: i32,
     min: i128,
     max: i128,
+    /// `out`'s range clamped to i64 (a 64-bit unsigned maximum becomes `i64::MAX`: every
+    /// non-negative i64 is then in range), for the 64-bit path.
+    min64: i64,
+    max64: i64,
     out: QFormat,
 }
 
 impl Directed {
     pub fn new(vf: &QFormat, out: &QFormat) -> Directed {
+        let (min, max) = (out.min_raw(), out.max_raw());
         Directed {
             d: vf.frac_bits as i32 - out.frac_bits as i32,
-            min: out.min_raw(),
-            max: out.max_raw(),
+            min,
+            max,
+            min64: min.max(i64::MIN as i128) as i64,
+            max64: max.min(i64::MAX as i128) as i64,
             out: *out,
         }
     }
@@ -431,6 +590,50 @@ impl Directed {
     /// `directed(v, vf, out, up)`.
     #[inline]
     pub fn apply(&self, v: i128, up: bool) -> (i128, Status) {
+        if let Ok(x) = i64::try_from(v) {
+            if let Some((w, inexact)) = self.apply64(x, up) {
+                return (
+                    w as i128,
+                    Status {
+                        overflow: false,
+                        inexact,
+                    },
+                );
+            }
+        }
+        self.apply_wide(v, up)
+    }
+
+    /// The 64-bit path of [`Directed::apply`]: the word and whether it is inexact, when the
+    /// shift of `v` stays inside an i64 and the result is in `out`'s range (no overflow);
+    /// None otherwise ([`Directed::apply`] then takes the i128 path, which also resolves the
+    /// overflow).
+    #[inline(always)]
+    pub fn apply64(&self, v: i64, up: bool) -> Option<(i64, bool)> {
+        let (w, inexact) = if self.d <= 0 {
+            // Exact left shift: |v| < 2^(63 − n) keeps it inside an i64 (and far from the
+            // i128 path's clamp at 2^125).
+            let n = self.d.unsigned_abs();
+            if n >= 63 || v.unsigned_abs().leading_zeros() <= n {
+                return None;
+            }
+            (v << n, false)
+        } else {
+            if self.d > 62 {
+                return None;
+            }
+            let d = self.d as u32;
+            let m = (1i64 << d) - 1;
+            let t = if up { v.checked_add(m)? } else { v };
+            (t >> d, v & m != 0)
+        };
+        (w >= self.min64 && w <= self.max64).then_some((w, inexact))
+    }
+
+    /// [`Directed::apply`] on i128 words (out of line).
+    #[cold]
+    #[inline(never)]
+    fn apply_wide(&self, v: i128, up: bool) -> (i128, Status) {
         let (w, inexact) = if self.d <= 0 {
             let n = (-self.d) as u32;
             let w = if v == 0 {
@@ -948,8 +1151,15 @@ mod tests {
             let out = QFormat::new(t, ofrac, signed, vv_fixed::Rounding::Truncate, o).unwrap();
             let vf = QFormat::signed(64, vfrac);
             let op = Directed::new(&vf, &out);
-            for x in [v as i128, (v as i128) >> k.min(63), (v as i128) << k.min(60), out.min_raw(), out.max_raw(), 0] {
-                prop_assert_eq!(op.apply(x, up), directed(x, &vf, &out, up));
+            for x in [v as i128, (v as i128) >> k.min(63), (v as i128) << k.min(60), out.min_raw(), out.max_raw(), 0,
+                      out.min_raw() - 1, out.max_raw() + 1, i64::MAX as i128, i64::MIN as i128] {
+                let want = directed_reference(x, &vf, &out, up);
+                prop_assert_eq!(op.apply(x, up), want);
+                prop_assert_eq!(directed(x, &vf, &out, up), want);
+                // The 64-bit path, where it answers, answers the same (never an overflow).
+                if let Some((w, inexact)) = i64::try_from(x).ok().and_then(|x| op.apply64(x, up)) {
+                    prop_assert_eq!((w as i128, false, inexact), (want.0, want.1.overflow, want.1.inexact));
+                }
             }
         }
 
@@ -958,27 +1168,49 @@ mod tests {
         /// status counts, error bound and ranges.
         #[test]
         fn child_i64_equals_child_i128(l in arb_local(), path in prop::collection::vec(arb_half(), 1..24),
-                                       narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58) {
+                                       narrow in any::<bool>(), renorm in any::<bool>(), bits in 16u8..=58,
+                                       mode in 0u8..6) {
             let mut arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
             arch.datapath.renormalise = renorm;
             arch.datapath.coeff.total_bits = bits;
+            // Every rounding and overflow mode of the coefficient word (each its own batched
+            // rounding in `Requant::apply_words`).
+            let c = &mut arch.datapath.coeff;
+            c.rounding = [vv_fixed::Rounding::Truncate, vv_fixed::Rounding::HalfUp, vv_fixed::Rounding::HalfEven][mode as usize % 3];
+            if mode >= 3 {
+                c.overflow = vv_fixed::Overflow::Wrap;
+            }
             let (u, mut reg) = units(&arch);
             prop_assert!(u.ops.child64);
             let mut wide = u.clone();
             wide.ops.child64 = false;
-            let (mut r64, mut r128) = (reg.clone(), reg.clone());
+            let (mut r64, mut r128, mut rsh) = (reg.clone(), reg.clone(), reg.clone());
             let mut q = quantise(&l, &u, &mut reg);
             let mut p = q;
-            for h in &path {
+            let mut o = q;
+            for (d, h) in path.iter().enumerate() {
+                // The expansion's shared A' (for this child's halved axes, or now and then for
+                // other ones, which `child_shared` must notice) gives the same child too.
+                let halved = if d % 5 == 4 { [true, false, true] } else { h.map(|x| x != Half::Keep) };
+                let sa = shared_a(&o, halved, &u);
+                o = child_shared(&o, &sa, *h, &u, &mut rsh);
                 q = child(&q, *h, &u, &mut r64);
                 p = child(&p, *h, &wide, &mut r128);
                 prop_assert_eq!(q, p);
+                prop_assert_eq!(o, q);
                 prop_assert_eq!(bounds(&q, &u, &mut r64), bounds(&p, &wide, &mut r128));
                 prop_assert_eq!(nominal_bounds(&q, &u, &mut r64), nominal_bounds(&p, &wide, &mut r128));
             }
             let c64 = r64.counters(u.coeff.id).unwrap();
             let c128 = r128.counters(u.coeff.id).unwrap();
             prop_assert_eq!(c64, c128);
+            // The words counted in one step (`record_words`) leave the same ranges, and the
+            // interval adders the same counts, as counting each word.
+            prop_assert_eq!(r64.range(u.coeff.id), r128.range(u.coeff.id));
+            prop_assert_eq!(r64.counters(u.bounds.id), r128.counters(u.bounds.id));
+            prop_assert_eq!(r64.range(u.bounds.id), r128.range(u.bounds.id));
+            prop_assert_eq!(rsh.counters(u.coeff.id), r128.counters(u.coeff.id));
+            prop_assert_eq!(rsh.range(u.coeff.id), r128.range(u.coeff.id));
         }
     }
 
