@@ -130,11 +130,81 @@ impl DpRange {
     }
 }
 
+/// The counts and range of several results of one datapath, summed in registers by a
+/// datapath function and handed to a sink at once ([`EventSink::record_tally`]): what the
+/// same results recorded one by one do to a [`DatapathRegistry`] or a [`DpCounters`] (counts
+/// are sums, the range max / min / OR, so the order does not matter).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tally {
+    ops: u64,
+    overflows: u64,
+    inexact: u64,
+    range: DpRange,
+}
+
+impl Default for Tally {
+    fn default() -> Self {
+        Tally {
+            ops: 0,
+            overflows: 0,
+            inexact: 0,
+            range: DpRange::default(),
+        }
+    }
+}
+
+impl Tally {
+    /// Adds one result word and its status: a raw word of a format whose words fit an `i64`
+    /// ([`QFormat::fits_i64`]; every signed format, unsigned ones below 64 bits).
+    #[inline(always)]
+    pub fn add(&mut self, raw: i64, st: Status) {
+        self.ops += 1;
+        self.overflows += st.overflow as u64;
+        self.inexact += st.inexact as u64;
+        let a = raw.unsigned_abs();
+        let r = &mut self.range;
+        r.max_abs_raw = r.max_abs_raw.max(a);
+        r.min_nonzero_m1 = r.min_nonzero_m1.min(a.wrapping_sub(1));
+        r.or_bits |= a;
+    }
+
+    /// The counters these results add on a datapath whose overflow mode is `mode`.
+    pub fn counters(&self, mode: Overflow) -> DpCounters {
+        let (saturations, wraps) = match mode {
+            Overflow::Saturate => (self.overflows, 0),
+            Overflow::Wrap => (0, self.overflows),
+        };
+        DpCounters {
+            ops: self.ops,
+            overflows: self.overflows,
+            saturations,
+            wraps,
+            inexact: self.inexact,
+        }
+    }
+
+    /// The range of these results.
+    pub fn range(&self) -> &DpRange {
+        &self.range
+    }
+}
+
 /// Where operations report each result: its raw word (in the datapath's
 /// format) and its [`Status`]. Generic (monomorphised) rather than `dyn`, so
 /// the no-op sink compiles away.
 pub trait EventSink {
     fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow);
+
+    /// Whether this sink only needs the counts and ranges of each datapath, so that a
+    /// datapath function may sum several results into a [`Tally`] and hand it over with
+    /// [`EventSink::record_tally`] instead of recording them one by one. False by default: a
+    /// sink that sees every word (a test's observer) gets every word.
+    const TALLIES: bool = false;
+
+    /// Records the results summed in `t` on datapath `dp` (overflow mode `mode`): the same
+    /// as recording each of them. Called only when [`EventSink::TALLIES`] is true.
+    #[inline(always)]
+    fn record_tally(&mut self, _dp: DpId, _t: &Tally, _mode: Overflow) {}
 
     /// A function unit (LUT) evaluated `input` (a raw word of its input
     /// format) to `output` (a raw word of datapath `dp`'s format, before any
@@ -150,6 +220,13 @@ impl EventSink for DpCounters {
     fn record(&mut self, _dp: DpId, _raw: i128, st: Status, mode: Overflow) {
         DpCounters::record(self, st, mode);
     }
+
+    const TALLIES: bool = true;
+
+    #[inline]
+    fn record_tally(&mut self, _dp: DpId, t: &Tally, mode: Overflow) {
+        self.merge(&t.counters(mode));
+    }
 }
 
 /// Discards events.
@@ -159,6 +236,8 @@ pub struct NoCount;
 impl EventSink for NoCount {
     #[inline]
     fn record(&mut self, _: DpId, _: i128, _: Status, _: Overflow) {}
+
+    const TALLIES: bool = true;
 }
 
 /// Both sinks see every event (e.g. a registry and a test's observer).
@@ -167,6 +246,14 @@ impl<A: EventSink, B: EventSink> EventSink for (A, B) {
     fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow) {
         self.0.record(dp, raw, st, mode);
         self.1.record(dp, raw, st, mode);
+    }
+
+    const TALLIES: bool = A::TALLIES && B::TALLIES;
+
+    #[inline]
+    fn record_tally(&mut self, dp: DpId, t: &Tally, mode: Overflow) {
+        self.0.record_tally(dp, t, mode);
+        self.1.record_tally(dp, t, mode);
     }
 
     #[inline]
@@ -181,6 +268,13 @@ impl<T: EventSink + ?Sized> EventSink for &mut T {
     #[inline]
     fn record(&mut self, dp: DpId, raw: i128, st: Status, mode: Overflow) {
         (**self).record(dp, raw, st, mode);
+    }
+
+    const TALLIES: bool = T::TALLIES;
+
+    #[inline]
+    fn record_tally(&mut self, dp: DpId, t: &Tally, mode: Overflow) {
+        (**self).record_tally(dp, t, mode);
     }
 
     #[inline]
@@ -469,6 +563,16 @@ impl EventSink for DatapathRegistry {
             s.range.record(raw);
         }
     }
+
+    const TALLIES: bool = true;
+
+    #[inline]
+    fn record_tally(&mut self, dp: DpId, t: &Tally, mode: Overflow) {
+        if let Some(s) = self.slots.get_mut(dp.0 as usize) {
+            s.counters.merge(&t.counters(mode));
+            s.range.merge(&t.range);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -531,6 +635,39 @@ mod tests {
         let mut unknown = DatapathRegistry::new();
         unknown.register("zzz", QFormat::signed(8, 4)).unwrap();
         assert!(reg.merge(&unknown).is_err());
+    }
+
+    /// A tally of results recorded at once leaves a registry and a counter set as recording
+    /// each result does, in both overflow modes, through a pair of sinks too.
+    #[test]
+    fn a_tally_is_its_results_recorded_one_by_one() {
+        for mode in [Overflow::Saturate, Overflow::Wrap] {
+            let mut one = DatapathRegistry::new();
+            let f = QFormat::signed(16, 8).with_overflow(mode);
+            let dp = one.register("x", f).unwrap();
+            one.register("y", f).unwrap();
+            let mut all = (one.clone(), DpCounters::default());
+            let mut t = Tally::default();
+            let words = [(300, false, true), (-7, true, false), (0, false, false), (-1000, true, true), (2, false, true)];
+            for (raw, overflow, inexact) in words {
+                let st = Status { overflow, inexact };
+                one.record(dp.id, raw as i128, st, mode);
+                t.add(raw, st);
+            }
+            assert!(<(DatapathRegistry, DpCounters) as EventSink>::TALLIES);
+            all.record_tally(dp.id, &t, mode);
+            assert_eq!(all.0, one);
+            assert_eq!(&all.1, one.counters(dp.id).unwrap());
+            assert_eq!(one.counters(dp.id).unwrap().ops, 5);
+        }
+        assert!(!<(DatapathRegistry, Tracer) as EventSink>::TALLIES);
+    }
+
+    /// A sink that wants every word (the default).
+    struct Tracer;
+
+    impl EventSink for Tracer {
+        fn record(&mut self, _: DpId, _: i128, _: Status, _: Overflow) {}
     }
 
     #[test]

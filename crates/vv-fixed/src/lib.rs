@@ -57,6 +57,7 @@ mod wide;
 pub use arith::Status;
 pub use counters::{
     Datapath, DatapathRegistry, DatapathReport, DpCounters, DpId, DpRange, EventSink, NoCount,
+    Tally,
 };
 pub use format::{
     FormatError, Overflow, QFormat, Rounding, MAX_FRAC_BITS, MAX_TOTAL_BITS, MIN_FRAC_BITS,

@@ -258,22 +258,65 @@ fn lattice(seed: u64, octave: u32, x: u64, y: u64, z: u64) -> f64 {
 
 /// Tileable fractal value noise in [0, 1]: `octaves` octaves starting at `cells` lattice cells
 /// across each axis, each octave twice the cells and half the amplitude.
+///
+/// Everything that depends on one axis alone (an octave's lattice cell and smoothed fraction of
+/// each texel coordinate) is computed once per axis, and an octave's lattice values once per
+/// lattice point when the lattice has no more points than the level has texels; each texel's
+/// arithmetic is the same expressions in the same order as [`noise_texel`], so the texels are
+/// the same bits (a test compares them).
 pub fn noise_level(seed: u64, size: [usize; 3], octaves: u32, cells: u32) -> Level {
-    let mut texels = Vec::with_capacity(size[0] * size[1] * size[2]);
+    let n = size[0] * size[1] * size[2];
     let smooth = |t: f64| t * t * (3.0 - 2.0 * t);
+    struct Octave {
+        c: u64,
+        /// Per axis, per coordinate: (lattice cell, smoothed fraction).
+        axes: [Vec<(u64, f64)>; 3],
+        /// Lattice values, x fastest (empty: computed per corner).
+        table: Vec<f64>,
+    }
+    let oct: Vec<Octave> = (0..octaves)
+        .map(|o| {
+            let c = (cells as u64) << o;
+            let axes: [Vec<(u64, f64)>; 3] = std::array::from_fn(|a| {
+                (0..size[a])
+                    .map(|i| {
+                        let v = (i as f64 + 0.5) / size[a] as f64 * c as f64;
+                        (v.floor() as u64, smooth(v - v.floor()))
+                    })
+                    .collect()
+            });
+            let small = c
+                .checked_mul(c)
+                .and_then(|c2| c2.checked_mul(c))
+                .is_some_and(|c3| c3 <= n as u64);
+            let table = if small {
+                let mut t = Vec::with_capacity((c * c * c) as usize);
+                for z in 0..c {
+                    for y in 0..c {
+                        for x in 0..c {
+                            t.push(lattice(seed, o, x, y, z));
+                        }
+                    }
+                }
+                t
+            } else {
+                Vec::new()
+            };
+            Octave { c, axes, table }
+        })
+        .collect();
+    let mut texels = Vec::with_capacity(n);
     for z in 0..size[2] {
         for y in 0..size[1] {
             for x in 0..size[0] {
                 let mut v = 0.0;
                 let mut amp = 1.0;
                 let mut total = 0.0;
-                for o in 0..octaves {
-                    let c = (cells as u64) << o;
+                for (o, oc) in oct.iter().enumerate() {
+                    let c = oc.c;
                     let xyz = [x, y, z];
-                    let p: [f64; 3] =
-                        std::array::from_fn(|a| (xyz[a] as f64 + 0.5) / size[a] as f64 * c as f64);
-                    let i0 = p.map(|v| v.floor() as u64);
-                    let t = p.map(|v| smooth(v - v.floor()));
+                    let i0: [u64; 3] = std::array::from_fn(|a| oc.axes[a][xyz[a]].0);
+                    let t: [f64; 3] = std::array::from_fn(|a| oc.axes[a][xyz[a]].1);
                     let mut acc = 0.0;
                     for corner in 0..8u64 {
                         let mut w = 1.0;
@@ -283,7 +326,12 @@ pub fn noise_level(seed: u64, size: [usize; 3], octaves: u32, cells: u32) -> Lev
                             idx[a] = (i0[a] + bit) % c;
                             w *= if bit == 1 { t[a] } else { 1.0 - t[a] };
                         }
-                        acc += w * lattice(seed, o, idx[0], idx[1], idx[2]);
+                        let l = if oc.table.is_empty() {
+                            lattice(seed, o as u32, idx[0], idx[1], idx[2])
+                        } else {
+                            oc.table[((idx[2] * c + idx[1]) * c + idx[0]) as usize]
+                        };
+                        acc += w * l;
                     }
                     v += amp * acc;
                     total += amp;
@@ -295,6 +343,37 @@ pub fn noise_level(seed: u64, size: [usize; 3], octaves: u32, cells: u32) -> Lev
         }
     }
     Level { dims: size, texels }
+}
+
+/// One texel of [`noise_level`], computed from scratch (the reference its tables must match).
+#[cfg(test)]
+fn noise_texel(seed: u64, size: [usize; 3], octaves: u32, cells: u32, xyz: [usize; 3]) -> f32 {
+    let smooth = |t: f64| t * t * (3.0 - 2.0 * t);
+    let mut v = 0.0;
+    let mut amp = 1.0;
+    let mut total = 0.0;
+    for o in 0..octaves {
+        let c = (cells as u64) << o;
+        let p: [f64; 3] =
+            std::array::from_fn(|a| (xyz[a] as f64 + 0.5) / size[a] as f64 * c as f64);
+        let i0 = p.map(|v| v.floor() as u64);
+        let t = p.map(|v| smooth(v - v.floor()));
+        let mut acc = 0.0;
+        for corner in 0..8u64 {
+            let mut w = 1.0;
+            let mut idx = [0u64; 3];
+            for a in 0..3 {
+                let bit = (corner >> a) & 1;
+                idx[a] = (i0[a] + bit) % c;
+                w *= if bit == 1 { t[a] } else { 1.0 - t[a] };
+            }
+            acc += w * lattice(seed, o, idx[0], idx[1], idx[2]);
+        }
+        v += amp * acc;
+        total += amp;
+        amp *= 0.5;
+    }
+    (v / total) as f32
 }
 
 #[cfg(test)]
@@ -333,6 +412,25 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert!(a.texels.iter().all(|t| (0.0..=1.0).contains(&t[0])));
+    }
+
+    /// The tabulated noise is bit for bit the per-texel computation, with the lattice tables
+    /// (few cells) and without them (more lattice points than texels).
+    #[test]
+    fn tabulated_noise_matches_the_direct_computation() {
+        for (size, octaves, cells) in [([64, 64, 16], 3, 4), ([8, 6, 2], 3, 8), ([5, 3, 1], 2, 1)] {
+            let l = noise_level(4, size, octaves, cells);
+            let mut k = 0;
+            for z in 0..size[2] {
+                for y in 0..size[1] {
+                    for x in 0..size[0] {
+                        let want = noise_texel(4, size, octaves, cells, [x, y, z]);
+                        assert_eq!(l.texels[k][0].to_bits(), want.to_bits(), "{size:?} {x} {y} {z}");
+                        k += 1;
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -122,6 +122,10 @@ pub struct Ops {
     pub weight_sub: Add,
     pub lerp_mul: Mul,
     pub lerp_add: Add,
+    /// The filter's 1 − t, texel × weight and texel + texel on `i64` words, when the texel and
+    /// weight formats are narrow enough that no operand or product can leave an `i64`
+    /// (`texture::Lerp64`); None: the filter runs on the three operations above.
+    pub lerp64: Option<texture::Lerp64>,
     /// Medium: (R+G+B) × ⅓ → opac, 1 − opac, density × opac → extinction,
     /// colour × texel → colour.
     pub opac_mean: Mul,
@@ -173,6 +177,7 @@ impl Ops {
             weight_sub: Add::new(&c.weight, &c.weight, &c.weight),
             lerp_mul: Mul::new(&c.texel, &c.weight, &c.texel),
             lerp_add: Add::new(&c.texel, &c.texel, &c.texel),
+            lerp64: texture::Lerp64::new(&c.texel, &c.weight),
             opac_mean: Mul::new(&sum_fmt, &c.opac, &c.opac),
             opac_sub: Add::new(&c.opac, &c.opac, &c.opac),
             medium_sigma: Mul::new(&c.extinction, &c.opac, &c.extinction),

@@ -21,7 +21,8 @@ use super::{counted, quant, Units};
 use glam::DVec3;
 use vv_fixed::cordic::Register;
 use vv_fixed::lut::FunctionUnit;
-use vv_fixed::{arith, EventSink, QFormat, Status};
+use vv_fixed::prep::Requant;
+use vv_fixed::{arith, EventSink, QFormat, Status, Tally};
 use vv_scene::def::{Filter, Parameterization};
 use vv_scene::{Camera, Material, OpacityFrom, Texture};
 
@@ -293,6 +294,159 @@ fn lerp<S: EventSink>(a: [i128; 3], b: [i128; 3], t: i128, u: &Units, sink: &mut
     out
 }
 
+/// The filter's operations on `i64` words, prepared once from the texel and weight formats:
+/// `Ops::weight_sub`, `Ops::lerp_mul` and `Ops::lerp_add` for formats where every operand is a
+/// word of its format (texel words from the texture memory or a lerp, weights requantised into
+/// the weight word) and the texel and weight words together have at most 62 bits, so that no
+/// product or sum can leave an `i64` and the operations' own 64-bit paths always apply. Each
+/// result and status is what the prepared operation returns on the same operands (the same
+/// `vv_fixed::prep::Requant` of the exact product or sum); the filter counts the same events
+/// in the same order (a test runs both filters on every tap position and compares).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lerp64 {
+    one: i64,
+    sub: Requant,
+    mul: Requant,
+    add: Requant,
+}
+
+impl Lerp64 {
+    /// None when the formats are too wide (or their operations never take the 64-bit path).
+    pub fn new(texel: &QFormat, weight: &QFormat) -> Option<Lerp64> {
+        let (tf, wf) = (texel.frac_bits as i32, weight.frac_bits as i32);
+        // As `prep::Add::new` (one binary point, no alignment) and `prep::Mul::new` prepare them.
+        let sub = Requant::new(wf, weight);
+        let mul = Requant::new(tf + wf, texel);
+        let add = Requant::new(tf, texel);
+        let narrow = texel.total_bits as u32 + weight.total_bits as u32 <= 62 && wf <= 60;
+        (narrow && sub.is_fast() && mul.is_fast() && add.is_fast()).then(|| Lerp64 {
+            one: 1i64 << wf.max(0),
+            sub,
+            mul,
+            add,
+        })
+    }
+}
+
+/// Where the `i64` filter counts its results: straight into the sink ([`Direct`]), or summed
+/// in registers and handed to the sink once per read ([`Tallies`], for sinks that only keep
+/// counts and ranges: `EventSink::TALLIES`).
+trait FilterCount {
+    fn texel(&mut self, r: (i128, Status)) -> i64;
+    fn weight(&mut self, r: (i128, Status)) -> i64;
+}
+
+struct Direct<'a, S> {
+    u: &'a Units,
+    sink: &'a mut S,
+}
+
+impl<S: EventSink> FilterCount for Direct<'_, S> {
+    #[inline(always)]
+    fn texel(&mut self, r: (i128, Status)) -> i64 {
+        counted(&self.u.texel, r, self.sink) as i64
+    }
+
+    #[inline(always)]
+    fn weight(&mut self, r: (i128, Status)) -> i64 {
+        counted(&self.u.weight, r, self.sink) as i64
+    }
+}
+
+#[derive(Default)]
+struct Tallies {
+    texel: Tally,
+    weight: Tally,
+}
+
+impl FilterCount for Tallies {
+    #[inline(always)]
+    fn texel(&mut self, r: (i128, Status)) -> i64 {
+        self.texel.add(r.0 as i64, r.1);
+        r.0 as i64
+    }
+
+    #[inline(always)]
+    fn weight(&mut self, r: (i128, Status)) -> i64 {
+        self.weight.add(r.0 as i64, r.1);
+        r.0 as i64
+    }
+}
+
+/// [`lerp`] on `i64` words.
+#[inline(always)]
+fn lerp64<C: FilterCount>(l: &Lerp64, a: [i64; 3], b: [i64; 3], t: i64, c: &mut C) -> [i64; 3] {
+    let s = c.weight(l.sub.apply_i64(l.one - t));
+    let mut out = [0; 3];
+    for k in 0..3 {
+        let pa = c.texel(l.mul.apply_i64(a[k] * s));
+        let pb = c.texel(l.mul.apply_i64(b[k] * t));
+        out[k] = c.texel(l.add.apply_i64(pa + pb));
+    }
+    out
+}
+
+/// [`texel`] as `i64` words (the formats of [`Lerp64`] hold every texel word).
+#[inline(always)]
+fn texel64<C: FilterCount>(l: &LevelWords, x: usize, y: usize, z: usize, c: &mut C) -> [i64; 3] {
+    let t = l.texels[(z * l.dims[1] + y) * l.dims[0] + x];
+    for (k, &w) in t.w.iter().enumerate() {
+        let st = t.st >> (2 * k);
+        let status = Status {
+            overflow: st & 1 != 0,
+            inexact: st & 2 != 0,
+        };
+        c.texel((w as i128, status));
+    }
+    t.w
+}
+
+/// [`bilinear`] on `i64` words.
+#[inline(always)]
+fn bilinear64<C: FilterCount>(
+    l: &Lerp64,
+    words: &TexelWords,
+    level: usize,
+    uvw: [i128; 3],
+    u: &Units,
+    c: &mut C,
+) -> [i64; 3] {
+    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
+    let lw = &words.levels[level];
+    let (taps, z, fr) = bilinear_taps(lw.dims, uvw, fb);
+    let tx = c.weight(u.ops.split_weight.apply(fr[0]));
+    let ty = c.weight(u.ops.split_weight.apply(fr[1]));
+    let t0 = texel64(lw, taps[0].0, taps[0].1, z, c);
+    let t1 = texel64(lw, taps[1].0, taps[1].1, z, c);
+    let t2 = texel64(lw, taps[2].0, taps[2].1, z, c);
+    let t3 = texel64(lw, taps[3].0, taps[3].1, z, c);
+    let top = lerp64(l, t0, t1, tx, c);
+    let bot = lerp64(l, t2, t3, tx, c);
+    lerp64(l, top, bot, ty, c)
+}
+
+/// [`sample`]'s bilinear and trilinear filters on `i64` words.
+#[inline(always)]
+fn filter64<C: FilterCount>(
+    l: &Lerp64,
+    words: &TexelWords,
+    uvw: [i128; 3],
+    (l0, l1, frac): (usize, Option<usize>, i128),
+    u: &Units,
+    c: &mut C,
+) -> [i128; 3] {
+    let a = bilinear64(l, words, l0, uvw, u, c);
+    let r = match l1 {
+        None => a,
+        Some(l1) => {
+            let b = bilinear64(l, words, l1, uvw, u, c);
+            let t = c.weight(u.ops.lod_weight.apply(frac));
+            lerp64(l, a, b, t, c)
+        }
+    };
+    [r[0] as i128, r[1] as i128, r[2] as i128]
+}
+
 /// Texel index of coordinate word `c` (fb fraction bits) on an axis of `n` texels (nearest).
 fn index(c: i128, n: usize, fb: u32) -> usize {
     (((c * n as i128) >> fb) as usize).min(n - 1)
@@ -427,6 +581,29 @@ pub fn sample<S: EventSink>(
             sink,
         );
     }
+    if let Some(lp) = &u.ops.lerp64 {
+        let lv = (l0, l1, frac);
+        if !S::TALLIES {
+            return filter64(lp, words, uvw, lv, u, &mut Direct { u, sink });
+        }
+        let mut c = Tallies::default();
+        let r = filter64(lp, words, uvw, lv, u, &mut c);
+        sink.record_tally(u.weight.id, &c.weight, u.weight.fmt.overflow);
+        sink.record_tally(u.texel.id, &c.texel, u.texel.fmt.overflow);
+        return r;
+    }
+    sample_wide(tex, words, uvw, (l0, l1, frac), u, sink)
+}
+
+/// [`sample`]'s bilinear and trilinear filters on the prepared operations (any formats).
+fn sample_wide<S: EventSink>(
+    tex: &Texture,
+    words: &TexelWords,
+    uvw: [i128; 3],
+    (l0, l1, frac): (usize, Option<usize>, i128),
+    u: &Units,
+    sink: &mut S,
+) -> [i128; 3] {
     let a = bilinear(tex, words, l0, uvw, u, sink);
     let Some(l1) = l1 else {
         return a;
@@ -525,9 +702,10 @@ pub fn mix_resolve<S: EventSink>(mix: &Mix, u: &Units, sink: &mut S) -> Option<(
     let (r, st) = u.sigma_recip_unit.eval_raw(mix.sigma);
     u.sigma_recip.count(r, st, sink);
     sink.lut(u.sigma_recip.id, mix.sigma, r);
-    let c = mix
-        .wc
-        .map(|w| counted(&u.colour, u.ops.mix_colour.apply(w, r), sink));
+    let mut c = [0; 3];
+    for (c, &w) in c.iter_mut().zip(&mix.wc) {
+        *c = counted(&u.colour, u.ops.mix_colour.apply(w, r), sink);
+    }
     Some((s2, c))
 }
 
@@ -592,6 +770,108 @@ mod tests {
             worst[1],
             worst[0]
         );
+    }
+
+    /// Every event of a run, in order.
+    #[derive(Default)]
+    struct Events(Vec<(u32, i128, bool, bool)>);
+
+    impl EventSink for Events {
+        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, _: vv_fixed::Overflow) {
+            self.0.push((dp.0, raw, st.overflow, st.inexact));
+        }
+    }
+
+    /// The `i64` filter ([`Lerp64`]) gives the prepared operations' texels and the same events
+    /// in the same order, at every architecture, for both filters, on coordinates and LODs
+    /// over the whole range (the wrap at the edges and the blend between two levels included),
+    /// and with texel and weight formats that saturate and round every way.
+    #[test]
+    fn i64_filter_is_the_prepared_filter() {
+        let s = scene();
+        let mut archs: Vec<_> = ["baseline", "narrow", "wide", "lean", "minimal"]
+            .iter()
+            .map(|n| {
+                let p = format!("{}/../../configs/arch/{n}.ron", env!("CARGO_MANIFEST_DIR"));
+                ArchConfig::load(std::path::Path::new(&p)).unwrap()
+            })
+            .collect();
+        let mut odd = ArchConfig::narrow();
+        odd.datapath.texel = QFormat::signed(6, 5).with_rounding(vv_fixed::Rounding::HalfUp);
+        odd.datapath.weight = QFormat::unsigned(3, 3).with_overflow(vv_fixed::Overflow::Wrap);
+        archs.push(odd);
+        let mut cases = 0;
+        for arch in &archs {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            assert!(fast.ops.lerp64.is_some());
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            slow.ops.lerp64 = None;
+            for filter in [Filter::Bilinear, Filter::Trilinear] {
+                let mut tex = s.textures[0].clone();
+                tex.filter = filter;
+                let words = texel_words(&tex, &fast);
+                let (cf, lf) = (fast.texcoord.fmt, fast.lod.fmt);
+                let max_lod = (tex.max_level() as i128) << lf.frac_bits.max(0);
+                for i in 0..3000u64 {
+                    let h = |k: u64| {
+                        let mut z = (i * 7 + k).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                        z ^ (z >> 31)
+                    };
+                    let c = |k| (h(k) as i128).rem_euclid(cf.max_raw() + 1);
+                    let uvw = [c(1), c(2), c(3)];
+                    let lod = (h(4) as i128).rem_euclid(max_lod + 1);
+                    let (mut a, mut b) = (Events::default(), Events::default());
+                    let got = sample(&tex, &words, uvw, lod, &fast, &mut a);
+                    let want = sample(&tex, &words, uvw, lod, &slow, &mut b);
+                    assert_eq!(got, want, "{uvw:?} {lod}");
+                    assert_eq!(a.0, b.0, "{uvw:?} {lod}");
+                    // A registry takes the tallies of the 64-bit filter.
+                    assert_eq!(sample(&tex, &words, uvw, lod, &fast, &mut ra), want);
+                    sample(&tex, &words, uvw, lod, &slow, &mut rb);
+                    cases += 1;
+                }
+            }
+            assert_eq!(ra, rb);
+            assert!(ra.counters(fast.texel.id).unwrap().ops > 0);
+        }
+        assert_eq!(cases, 6 * 2 * 3000);
+    }
+
+    /// A registry fed one result at a time (a sink without `EventSink::TALLIES`).
+    struct Each<'a>(&'a mut DatapathRegistry);
+
+    impl EventSink for Each<'_> {
+        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, m: vv_fixed::Overflow) {
+            self.0.record(dp, raw, st, m);
+        }
+    }
+
+    /// Address generation counts the same into a registry whether its texpos results come as
+    /// a tally or one by one, and gives the same words.
+    #[test]
+    fn tallied_address_counts_as_each_result() {
+        let s = scene();
+        let tex = &s.textures[0];
+        for arch in [ArchConfig::baseline(), ArchConfig::narrow()] {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let u = Units::new(&arch.datapath, &mut ra).unwrap();
+            Units::new(&arch.datapath, &mut rb).unwrap();
+            let ts = setup(tex, &s.camera, 0.0, &u, &mut ra);
+            setup(tex, &s.camera, 0.0, &u, &mut Each(&mut rb));
+            for i in 0..500u32 {
+                let (x, y) = ((i * 37) % 256, (i * 91) % 256);
+                let d = quant(&u.depth, 0.5 + 0.03 * i as f64, &mut ra);
+                quant(&u.depth, 0.5 + 0.03 * i as f64, &mut Each(&mut rb));
+                let len = (i as i128 * 977) % (1 << 20);
+                let a = address(tex, &ts, x, y, d, len, &u, &mut ra);
+                let b = address(tex, &ts, x, y, d, len, &u, &mut Each(&mut rb));
+                assert_eq!(a, b);
+            }
+            assert_eq!(ra, rb);
+            assert!(ra.counters(u.texpos.id).unwrap().ops >= 500 * 18);
+        }
     }
 
     /// Largest rounding error of a rounding into `f`, in value units.
