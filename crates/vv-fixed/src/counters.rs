@@ -648,7 +648,13 @@ mod tests {
             one.register("y", f).unwrap();
             let mut all = (one.clone(), DpCounters::default());
             let mut t = Tally::default();
-            let words = [(300, false, true), (-7, true, false), (0, false, false), (-1000, true, true), (2, false, true)];
+            let words = [
+                (300, false, true),
+                (-7, true, false),
+                (0, false, false),
+                (-1000, true, true),
+                (2, false, true),
+            ];
             for (raw, overflow, inexact) in words {
                 let st = Status { overflow, inexact };
                 one.record(dp.id, raw as i128, st, mode);

@@ -425,7 +425,11 @@ mod tests {
                 for y in 0..size[1] {
                     for x in 0..size[0] {
                         let want = noise_texel(4, size, octaves, cells, [x, y, z]);
-                        assert_eq!(l.texels[k][0].to_bits(), want.to_bits(), "{size:?} {x} {y} {z}");
+                        assert_eq!(
+                            l.texels[k][0].to_bits(),
+                            want.to_bits(),
+                            "{size:?} {x} {y} {z}"
+                        );
                         k += 1;
                     }
                 }
