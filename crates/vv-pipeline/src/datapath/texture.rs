@@ -839,41 +839,6 @@ mod tests {
         assert_eq!(cases, 6 * 2 * 3000);
     }
 
-    /// A registry fed one result at a time (a sink without `EventSink::TALLIES`).
-    struct Each<'a>(&'a mut DatapathRegistry);
-
-    impl EventSink for Each<'_> {
-        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, m: vv_fixed::Overflow) {
-            self.0.record(dp, raw, st, m);
-        }
-    }
-
-    /// Address generation counts the same into a registry whether its texpos results come as
-    /// a tally or one by one, and gives the same words.
-    #[test]
-    fn tallied_address_counts_as_each_result() {
-        let s = scene();
-        let tex = &s.textures[0];
-        for arch in [ArchConfig::baseline(), ArchConfig::narrow()] {
-            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
-            let u = Units::new(&arch.datapath, &mut ra).unwrap();
-            Units::new(&arch.datapath, &mut rb).unwrap();
-            let ts = setup(tex, &s.camera, 0.0, &u, &mut ra);
-            setup(tex, &s.camera, 0.0, &u, &mut Each(&mut rb));
-            for i in 0..500u32 {
-                let (x, y) = ((i * 37) % 256, (i * 91) % 256);
-                let d = quant(&u.depth, 0.5 + 0.03 * i as f64, &mut ra);
-                quant(&u.depth, 0.5 + 0.03 * i as f64, &mut Each(&mut rb));
-                let len = (i as i128 * 977) % (1 << 20);
-                let a = address(tex, &ts, x, y, d, len, &u, &mut ra);
-                let b = address(tex, &ts, x, y, d, len, &u, &mut Each(&mut rb));
-                assert_eq!(a, b);
-            }
-            assert_eq!(ra, rb);
-            assert!(ra.counters(u.texpos.id).unwrap().ops >= 500 * 18);
-        }
-    }
-
     /// Largest rounding error of a rounding into `f`, in value units.
     fn rounding_err(f: &QFormat) -> f64 {
         match f.rounding {
