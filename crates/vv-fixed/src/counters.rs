@@ -134,23 +134,12 @@ impl DpRange {
 /// datapath function and handed to a sink at once ([`EventSink::record_tally`]): what the
 /// same results recorded one by one do to a [`DatapathRegistry`] or a [`DpCounters`] (counts
 /// are sums, the range max / min / OR, so the order does not matter).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Tally {
     ops: u64,
     overflows: u64,
     inexact: u64,
     range: DpRange,
-}
-
-impl Default for Tally {
-    fn default() -> Self {
-        Tally {
-            ops: 0,
-            overflows: 0,
-            inexact: 0,
-            range: DpRange::default(),
-        }
-    }
 }
 
 impl Tally {
@@ -660,13 +649,13 @@ mod tests {
                 one.record(dp.id, raw as i128, st, mode);
                 t.add(raw, st);
             }
-            assert!(<(DatapathRegistry, DpCounters) as EventSink>::TALLIES);
+            const { assert!(<(DatapathRegistry, DpCounters) as EventSink>::TALLIES) };
             all.record_tally(dp.id, &t, mode);
             assert_eq!(all.0, one);
             assert_eq!(&all.1, one.counters(dp.id).unwrap());
             assert_eq!(one.counters(dp.id).unwrap().ops, 5);
         }
-        assert!(!<(DatapathRegistry, Tracer) as EventSink>::TALLIES);
+        const { assert!(!<(DatapathRegistry, Tracer) as EventSink>::TALLIES) };
     }
 
     /// A sink that wants every word (the default).
