@@ -59,12 +59,16 @@ pub fn eye_depth<S: EventSink>(
 ) -> i128 {
     let d = &u.depth;
     let f = d.fmt;
-    let szf = QFormat::signed(64, (depth_bits + 1) as i8);
     let sz = z2 as i128;
     let o = &u.ops;
-    let a = counted(d, arith::mul(map.tt, &f, sz, &szf, &f), sink);
+    // The multiplier prepared for this depth resolution; any other takes the general path.
+    let mul = |m: i128| match o.depth_sz.get(depth_bits as usize) {
+        Some(p) => p.apply(m, sz),
+        None => arith::mul(m, &f, sz, &super::depth_sz_format(depth_bits), &f),
+    };
+    let a = counted(d, mul(map.tt), sink);
     let num = counted(d, o.depth_sub.sub(a, map.zt), sink);
-    let b = counted(d, arith::mul(map.tz, &f, sz, &szf, &f), sink);
+    let b = counted(d, mul(map.tz), sink);
     let den = counted(d, o.depth_sub.sub(map.zz, b), sink);
     let (r, st) = u.recip_unit.eval_raw(den);
     u.recip.count(r, st, sink);
@@ -232,6 +236,25 @@ mod tests {
             }
             let counts = reg.counters(u.colour.id).unwrap();
             prop_assert_eq!(counts.overflows, 0);
+        }
+    }
+
+    proptest! {
+        /// The eye depth's prepared multipliers (one per depth resolution) return what the
+        /// general `arith::mul` returns, word and status, on any depth word and screen depth,
+        /// at both built-in architectures' depth formats and every depth resolution.
+        #[test]
+        fn prepared_eye_depth_multiplier_is_arith_mul(m in any::<i64>(), z2 in any::<u32>(),
+                                                      shift in 0u32..64, bits in 1u32..=24,
+                                                      narrow in any::<bool>()) {
+            let arch = if narrow { ArchConfig::narrow() } else { ArchConfig::baseline() };
+            let mut reg = DatapathRegistry::new();
+            let u = Units::new(&arch.datapath, &mut reg).unwrap();
+            let f = u.depth.fmt;
+            let m = i128::from(m >> shift);
+            let sz = i128::from(z2 >> (31 - bits.min(31)));
+            let want = arith::mul(m, &f, sz, &super::super::depth_sz_format(bits), &f);
+            prop_assert_eq!(u.ops.depth_sz[bits as usize].apply(m, sz), want);
         }
     }
 

@@ -144,6 +144,10 @@ pub struct Ops {
     /// 1/ln 2 → sigma, depth × sigma → exp_arg, −exp_arg, 1 − T → opacity, opacity × T,
     /// colour × opacity, colour + colour, T × T, colour × T.
     pub depth_sub: Add,
+    /// Eye depth: depth × screen depth, the screen depth word being a signed 64-bit word
+    /// with `depth_bits + 1` fraction bits; one per depth resolution (`depth_bits` is
+    /// validated to 1..=24), indexed by `depth_bits`.
+    pub depth_sz: [Mul; DEPTH_SZ_OPS],
     pub depth_recip: Mul,
     pub depth_mul: Mul,
     pub sigma2: Mul,
@@ -191,6 +195,9 @@ impl Ops {
             mix_add: Add::new(&c.wcolour, &c.wcolour, &c.wcolour),
             mix_colour: Mul::new(&c.wcolour, &c.sigma_recip, &c.colour),
             depth_sub: Add::new(&c.depth, &c.depth, &c.depth),
+            depth_sz: std::array::from_fn(|bits| {
+                Mul::new(&c.depth, &depth_sz_format(bits as u32), &c.depth)
+            }),
             depth_recip: Mul::new(&c.depth, &c.recip, &c.depth),
             depth_mul: Mul::new(&c.depth, &c.depth, &c.depth),
             sigma2: Mul::new(&c.extinction, &c.sigma, &c.sigma),
@@ -204,6 +211,14 @@ impl Ops {
             colour_t: Mul::new(&c.colour, &c.transparency, &c.colour),
         }
     }
+}
+
+/// Number of prepared eye-depth multipliers ([`Ops::depth_sz`]): depth resolutions 0..=24.
+pub const DEPTH_SZ_OPS: usize = 25;
+
+/// The format of a screen depth word at `depth_bits` of depth resolution.
+pub fn depth_sz_format(depth_bits: u32) -> QFormat {
+    QFormat::signed(64, (depth_bits + 1) as i8)
 }
 
 /// [`scaled`] by a fixed `frac`, prepared.
