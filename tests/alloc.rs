@@ -16,51 +16,23 @@
 mod support;
 use support::*;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use vv_fixed::DatapathRegistry;
 use vv_pipeline::functional::Setup;
 use vv_pipeline::ArchConfig;
 
-struct Counting;
-
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    // `try_with`: allocations while the thread's locals are torn down are not counted.
-    let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-}
-
-// SAFETY: every call is forwarded to the system allocator unchanged; counting touches only a
-// const-initialised thread-local `Cell` (no allocation, no destructor).
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc_zeroed(l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(p, l, n) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
+// The program's own counting allocator (`vvsim bench` reports from it), compiled into this
+// test too: the vvsim crate is a binary, so its module is included by path.
+#[path = "../crates/vvsim/src/alloc_count.rs"]
+mod alloc_count;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: alloc_count::Counting = alloc_count::Counting;
 
 /// Allocations (alloc, alloc_zeroed and realloc calls) of this thread during `f`.
 fn allocations<T>(f: impl FnOnce() -> T) -> (u64, T) {
-    let before = ALLOCS.with(Cell::get);
+    let before = alloc_count::thread_allocations();
     let r = f();
-    (ALLOCS.with(Cell::get) - before, r)
+    (alloc_count::thread_allocations() - before, r)
 }
 
 fn arch(name: &str) -> ArchConfig {
@@ -95,11 +67,11 @@ impl<M> vv_sim::Observer<M> for Steady {
     }
     fn cycle(&mut self, _: u64) {
         if self.start.is_none() {
-            self.start = Some(ALLOCS.with(Cell::get));
+            self.start = Some(alloc_count::thread_allocations());
         }
     }
     fn end(&mut self, _: u64) {
-        self.end = ALLOCS.with(Cell::get);
+        self.end = alloc_count::thread_allocations();
     }
 }
 

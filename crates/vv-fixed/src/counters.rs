@@ -105,7 +105,12 @@ impl DpRange {
     /// Adds one result word (a raw word of a format of at most 64 bits).
     #[inline(always)]
     pub fn record(&mut self, raw: i128) {
-        let a = raw.unsigned_abs() as u64;
+        self.record_abs(raw.unsigned_abs() as u64);
+    }
+
+    /// Adds one result word by its magnitude.
+    #[inline(always)]
+    fn record_abs(&mut self, a: u64) {
         self.max_abs_raw = self.max_abs_raw.max(a);
         self.min_nonzero_m1 = self.min_nonzero_m1.min(a.wrapping_sub(1));
         self.or_bits |= a;
@@ -115,14 +120,9 @@ impl DpRange {
     /// 64 bits): the same range as recording each of them.
     #[inline(always)]
     pub fn record_words(&mut self, raws: &[i64]) {
-        let (mut mx, mut mn, mut or) = (self.max_abs_raw, self.min_nonzero_m1, self.or_bits);
         for &r in raws {
-            let a = r.unsigned_abs();
-            mx = mx.max(a);
-            mn = mn.min(a.wrapping_sub(1));
-            or |= a;
+            self.record_abs(r.unsigned_abs());
         }
-        (self.max_abs_raw, self.min_nonzero_m1, self.or_bits) = (mx, mn, or);
     }
 
     /// The range of the union of both sets of results.
@@ -172,11 +172,7 @@ impl Tally {
         self.ops += 1;
         self.overflows += st.overflow as u64;
         self.inexact += st.inexact as u64;
-        let a = raw.unsigned_abs();
-        let r = &mut self.range;
-        r.max_abs_raw = r.max_abs_raw.max(a);
-        r.min_nonzero_m1 = r.min_nonzero_m1.min(a.wrapping_sub(1));
-        r.or_bits |= a;
+        self.range.record_abs(raw.unsigned_abs());
     }
 
     /// The counters these results add on a datapath whose overflow mode is `mode`.

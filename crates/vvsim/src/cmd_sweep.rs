@@ -231,18 +231,7 @@ fn run_point(ctx: &Ctx<'_>, p: &Point) -> Result<Outcome, Fail> {
         return run_fast_point(ctx, p, &d, mode);
     }
     let result = (|| -> Result<Simulated, Fail> {
-        let arch = s
-            .base_arch
-            .with_overrides(&p.sets[s.file.base.set.len()..])?;
-        let path = s.resolve(&p.scene);
-        let text = vv_scene::input::read_text(&path)?;
-        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        let scene = vv_scene::Scene::parse(
-            &text,
-            &path.display().to_string(),
-            &base,
-            Some((p.width, p.height)),
-        )?;
+        let (arch, scene, path) = point_inputs(s, p)?;
         let truth = match &ctx.truth {
             Some(c) => Some(c.get(&scene, &path)?),
             None => None,

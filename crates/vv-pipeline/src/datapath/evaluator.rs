@@ -1258,6 +1258,7 @@ mod tests {
 mod exact {
     use super::{add_directed, bitlen, bounds_widened, fit, FxQuadric, Units};
     use crate::datapath::counted;
+    use crate::datapath::w4::exact::mantissa;
     use crate::datapath::w4::Factor;
     use vv_fixed::{EventSink, Status};
 
@@ -1268,26 +1269,6 @@ mod exact {
         let q = v >> n;
         let inexact = v & ((1i128 << n) - 1) != 0;
         (if up && inexact { q + 1 } else { q }, inexact)
-    }
-
-    fn mantissa(x: i128, p: u32, up: bool) -> (i128, i32, bool) {
-        let bl = bitlen(x);
-        if bl <= p {
-            (x << (p - bl), bl as i32 - p as i32, false)
-        } else {
-            let s = bl - p;
-            let mut m = x >> s;
-            let inexact = x & ((1i128 << s) - 1) != 0;
-            let mut sh = s as i32;
-            if up && inexact {
-                m += 1;
-                if m == 1i128 << p {
-                    m >>= 1;
-                    sh += 1;
-                }
-            }
-            (m, sh, inexact)
-        }
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -560,7 +560,7 @@ mod tests {
 /// The w unit as it was written on `i128` words throughout (before the 64-bit words): the
 /// reference the fast code is checked against, bit for bit and event for event.
 #[cfg(test)]
-mod exact {
+pub(crate) mod exact {
     use super::{Units, WRow};
     use vv_fixed::{EventSink, Status};
 
