@@ -199,15 +199,15 @@ fn bad_fast_mode_flags_exit_2_with_one_line() {
 /// The validation of docs/PERFORMANCE.md, "Fast modes": every shipped scene × architecture
 /// at 64² (16 tiles), fractions 0.05 (six tiles, the fewest) and 0.5 (eight), seed 1 (one
 /// `vvsim accuracy` per scene × architecture, each well under the run time limit). The
-/// measured share of frame intervals holding the true cycles is 92.5 % on this seed (93.0 %
-/// over seeds 1..=5), short of 95 %: the test holds it to 90 %; the units' busy intervals
-/// held in 97.6 %: held to 95 %.
+/// measured share of frame intervals holding the true cycles is 98.8 % on this seed (98.75 %
+/// over seeds 1..=5), the units' busy intervals 99.1 %: both held to the 95 % they claim.
 #[test]
 fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     let d = tmpdir("fast-accuracy");
     let scenes = shipped("configs/scenes");
     let archs = shipped("configs/arch");
     let mut trials: Vec<Value> = Vec::new();
+    let mut resampled: Vec<Value> = Vec::new();
     for (i, arch) in archs.iter().enumerate() {
         for (j, scene) in scenes.iter().enumerate() {
             let out = d.join(format!("acc{i}-{j}")).display().to_string();
@@ -223,12 +223,15 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
                 "1",
                 "--fractions",
                 "0.05,0.5",
+                "--resample",
+                "40",
                 "--out",
                 &out,
             ]);
             assert_eq!(o.status.code(), Some(0), "{arch} {scene}: {}", stderr(&o));
             let r = json(&Path::new(&out).join("accuracy.json"));
             trials.extend(r["trials"].as_array().unwrap().iter().cloned());
+            resampled.extend(r["resampled"].as_array().unwrap().iter().cloned());
             assert!(Path::new(&out).join("accuracy.md").exists());
             let svg = std::fs::read_to_string(Path::new(&out).join("accuracy.svg")).unwrap();
             assert!(
@@ -242,7 +245,7 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     let held = sampled.iter().filter(|t| t["covered"] == true).count();
     let share = held as f64 / sampled.len() as f64;
     assert!(
-        share >= 0.90,
+        share >= 0.95,
         "the 95 % interval held the true cycles in {held} of {} trials",
         sampled.len()
     );
@@ -255,6 +258,32 @@ fn sampled_intervals_hold_the_true_cycles_on_every_shipped_point() {
     assert!(
         ut > 0 && uc as f64 >= 0.95 * ut as f64,
         "units' intervals held {uc} of {ut}"
+    );
+    // The same estimator on 40 draws per fraction of every one-pipeline point, from every
+    // tile's own run (wide, four pipelines, is not resampled): 98.1 % and 98.4 % at 300
+    // draws (docs/PERFORMANCE.md, "Fast modes").
+    let one_pipe = scenes.len() * archs.iter().filter(|a| !a.ends_with("wide.ron")).count();
+    assert_eq!(
+        resampled.len(),
+        one_pipe * 2,
+        "every one-pipeline point, both fractions"
+    );
+    let sum = |k: &str| -> u64 { resampled.iter().map(|r| r[k].as_u64().unwrap()).sum() };
+    let (covered, draws) = (sum("covered"), sum("designs"));
+    assert_eq!(draws, one_pipe as u64 * 2 * 40, "no census among them");
+    assert!(
+        covered as f64 >= 0.95 * draws as f64,
+        "resampled: the interval held the true cycles in {covered} of {draws} draws"
+    );
+    let (uc, ut) = resampled
+        .iter()
+        .map(|r| &r["units_covered"])
+        .fold((0, 0), |a, v| {
+            (a.0 + v[0].as_u64().unwrap(), a.1 + v[1].as_u64().unwrap())
+        });
+    assert!(
+        ut > 0 && uc as f64 >= 0.95 * ut as f64,
+        "resampled: units' intervals held {uc} of {ut}"
     );
     for t in trials.iter().filter(|t| t["mode"] == "bound") {
         assert!(

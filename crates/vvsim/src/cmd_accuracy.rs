@@ -6,7 +6,7 @@
 //! true busy cycles): OUT/accuracy.json, OUT/accuracy.md and the plot OUT/accuracy.svg/.png
 //! (docs/PERFORMANCE.md, "Fast modes").
 
-use crate::fast::{sampled, Interval};
+use crate::fast::{sampled, Interval, TileRuns};
 use crate::io::write_atomic;
 use crate::load::load_arch;
 use crate::simulate::thread_cpu_s;
@@ -34,9 +34,47 @@ pub(crate) struct AccuracyArgs {
     /// Seeds per fraction and point: 1..=SEEDS.
     #[arg(long, default_value_t = 5)]
     seeds: u64,
+    /// Also score the sample's estimator on DESIGNS draws per fraction and point (seeds
+    /// 1..=DESIGNS) from one recorded run of every tile alone, instead of one sampled run
+    /// per draw (one-pipeline points only; docs/PERFORMANCE.md, "Fast modes") [default: 0,
+    /// off].
+    #[arg(long, value_name = "DESIGNS", default_value_t = 0)]
+    resample: u64,
     /// Output folder.
     #[arg(long, default_value = "out/accuracy")]
     out: PathBuf,
+}
+
+/// The sample's estimator scored on many draws of one point and fraction (`--resample`).
+#[derive(Clone, Debug, Serialize)]
+pub(crate) struct Resampled {
+    pub(crate) scene: String,
+    pub(crate) arch: String,
+    pub(crate) fraction: f64,
+    /// Draws that were samples (not censuses).
+    pub(crate) designs: usize,
+    /// Draws whose frame interval holds the true cycles.
+    pub(crate) covered: usize,
+    /// Units' intervals that hold their true busy cycles, of units' intervals.
+    pub(crate) units_covered: (usize, usize),
+    /// Mean |estimate ÷ true − 1| and mean half-width ÷ true over the draws.
+    pub(crate) mean_abs_error: f64,
+    pub(crate) mean_half_width: f64,
+}
+
+/// One row of the resampled table: a fraction over every point.
+#[derive(Clone, Debug, Serialize)]
+pub(crate) struct ResampledRow {
+    pub(crate) fraction: f64,
+    pub(crate) points: usize,
+    pub(crate) designs: usize,
+    /// Share of all draws whose interval holds the true cycles, and the lowest share of
+    /// one point.
+    pub(crate) coverage: f64,
+    pub(crate) worst_point: f64,
+    pub(crate) unit_coverage: Option<f64>,
+    pub(crate) mean_abs_error: f64,
+    pub(crate) mean_half_width: f64,
 }
 
 /// One estimate against the truth.
@@ -89,6 +127,9 @@ struct AccuracyReport<'a> {
     machine: String,
     rows: &'a [Row],
     trials: &'a [Trial],
+    resample: u64,
+    resampled_rows: &'a [ResampledRow],
+    resampled: &'a [Resampled],
 }
 
 fn configs(dir: &str, given: &[PathBuf]) -> Result<Vec<PathBuf>, Fail> {
@@ -115,7 +156,7 @@ fn point(
     arch: &vv_pipeline::ArchConfig,
     aname: &str,
     a: &AccuracyArgs,
-) -> Result<Vec<Trial>, Fail> {
+) -> Result<(Vec<Trial>, Vec<Resampled>), Fail> {
     let trial = |mode, fraction, seed, truth: u64, cycles: Interval, host_s| Trial {
         scene: sname.to_string(),
         arch: aname.to_string(),
@@ -190,7 +231,104 @@ fn point(
             out.push(t);
         }
     }
-    Ok(out)
+    let mut res = Vec::new();
+    if a.resample > 0 {
+        if let Some(tr) = TileRuns::measure(&setup, &per_tile, &run)? {
+            let (cycles, busy) = tr.truth();
+            for &f in &a.fractions {
+                let mut r = Resampled {
+                    scene: sname.to_string(),
+                    arch: aname.to_string(),
+                    fraction: f,
+                    designs: 0,
+                    covered: 0,
+                    units_covered: (0, 0),
+                    mean_abs_error: 0.0,
+                    mean_half_width: 0.0,
+                };
+                for seed in 1..=a.resample {
+                    let Some(e) = tr.resample(f, seed) else {
+                        continue;
+                    };
+                    let truth = cycles as f64;
+                    r.designs += 1;
+                    r.covered += usize::from(e.cycles.contains(truth));
+                    r.mean_abs_error += (e.cycles.estimate / truth.max(1.0) - 1.0).abs();
+                    if let (Some(l), Some(h)) = (e.cycles.low, e.cycles.high) {
+                        r.mean_half_width += (h - l) / 2.0 / truth.max(1.0);
+                    }
+                    for (k, u) in &e.units {
+                        if u.busy.low.is_some() && u.busy.high.is_some() {
+                            r.units_covered.1 += 1;
+                            let t = busy.get(k).copied().unwrap_or(0) as f64;
+                            r.units_covered.0 += usize::from(u.busy.contains(t));
+                        }
+                    }
+                }
+                if r.designs > 0 {
+                    r.mean_abs_error /= r.designs as f64;
+                    r.mean_half_width /= r.designs as f64;
+                    res.push(r);
+                }
+            }
+        }
+    }
+    Ok((out, res))
+}
+
+/// The resampled table's rows, one per fraction.
+pub(crate) fn resampled_rows(res: &[Resampled], fractions: &[f64]) -> Vec<ResampledRow> {
+    fractions
+        .iter()
+        .filter_map(|&f| {
+            let v: Vec<&Resampled> = res.iter().filter(|r| r.fraction == f).collect();
+            let designs: usize = v.iter().map(|r| r.designs).sum();
+            if designs == 0 {
+                return None;
+            }
+            let (uc, ut) = v.iter().fold((0, 0), |a, r| {
+                (a.0 + r.units_covered.0, a.1 + r.units_covered.1)
+            });
+            let per_draw = |g: fn(&Resampled) -> f64| {
+                v.iter().map(|r| g(r) * r.designs as f64).sum::<f64>() / designs as f64
+            };
+            Some(ResampledRow {
+                fraction: f,
+                points: v.len(),
+                designs,
+                coverage: v.iter().map(|r| r.covered).sum::<usize>() as f64 / designs as f64,
+                worst_point: v
+                    .iter()
+                    .map(|r| r.covered as f64 / r.designs as f64)
+                    .fold(1.0, f64::min),
+                unit_coverage: (ut > 0).then(|| uc as f64 / ut as f64),
+                mean_abs_error: per_draw(|r| r.mean_abs_error),
+                mean_half_width: per_draw(|r| r.mean_half_width),
+            })
+        })
+        .collect()
+}
+
+/// The resampled table as markdown.
+pub(crate) fn resampled_table(rows: &[ResampledRow]) -> String {
+    let mut s = String::from(
+        "| sample | points | draws | 95 % interval holds the true cycles | worst point | units' intervals hold their busy cycles | mean abs cycle error | mean half-width |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {:.1} % | {:.1} % | {} | {:.2} % | {:.1} % |\n",
+            r.fraction,
+            r.points,
+            r.designs,
+            r.coverage * 100.0,
+            r.worst_point * 100.0,
+            r.unit_coverage
+                .map_or("—".to_string(), |x| format!("{:.1} %", x * 100.0)),
+            r.mean_abs_error * 100.0,
+            r.mean_half_width * 100.0
+        );
+    }
+    s
 }
 
 /// The table's rows: full, bound, then each fraction.
@@ -280,6 +418,7 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
     let archs = configs("configs/arch", &a.archs)?;
     std::fs::create_dir_all(&a.out).map_err(|e| fail(format!("{}: {e}", a.out.display())))?;
     let mut trials = Vec::new();
+    let mut res = Vec::new();
     for sp in &scenes {
         let src =
             std::fs::read_to_string(sp).map_err(|e| fail(format!("{}: {e}", sp.display())))?;
@@ -291,7 +430,8 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
                 arch: Some(ap.clone()),
                 set: Vec::new(),
             })?;
-            let t = point(&scene, &sname, &arch, &aname, a)?;
+            let (t, r) = point(&scene, &sname, &arch, &aname, a)?;
+            res.extend(r);
             eprintln!(
                 "{sname} × {aname}: {} cycles, {} trials",
                 t[0].true_cycles,
@@ -301,7 +441,8 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
         }
     }
     let rows = rows(&trials, &a.fractions);
-    let md = format!(
+    let rrows = resampled_rows(&res, &a.fractions);
+    let mut md = format!(
         "# Host time against cycle error\n\n{} scene(s) × {} architecture(s) at {}², seeds 1..={} per fraction; {}.\n\n{}",
         scenes.len(),
         archs.len(),
@@ -310,6 +451,13 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
         crate::cmd_bench::machine(),
         table(&rows)
     );
+    if !rrows.is_empty() {
+        md += &format!(
+            "\n## Resampled: {} draws per fraction and one-pipeline point, from every tile's own run\n\n{}",
+            a.resample,
+            resampled_table(&rrows)
+        );
+    }
     write_atomic(&a.out.join("accuracy.md"), &md)?;
     write_atomic(
         &a.out.join("accuracy.json"),
@@ -320,6 +468,9 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
             machine: crate::cmd_bench::machine(),
             rows: &rows,
             trials: &trials,
+            resample: a.resample,
+            resampled_rows: &rrows,
+            resampled: &res,
         })?,
     )?;
     let pts: Vec<vv_sweep::plot::Pt> = rows
@@ -343,6 +494,9 @@ pub(crate) fn accuracy(a: &AccuracyArgs) -> Result<(), Fail> {
     )
     .map_err(fail)?;
     print!("{}", table(&rows));
+    if !rrows.is_empty() {
+        print!("{}", resampled_table(&rrows));
+    }
     println!("wrote        {}", a.out.display());
     Ok(())
 }

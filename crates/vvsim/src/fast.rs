@@ -16,11 +16,14 @@
 //! and each pipeline's sampled tiles once together (the union).
 //!
 //! The sample: per pipeline, m = max(⌈FRACTION · N⌉, 6) tiles; its tiles sorted by work are
-//! cut into ⌊m ÷ 2⌋ strata of equal size and two tiles drawn from each without replacement
-//! (SplitMix64 from the seed, a fixed order: no hash-map order). The estimate is the
-//! combined ratio estimator of stratified sampling (Cochran 6.11) on the per-tile work, its
-//! variance from the per-stratum residuals, Student's t at the Satterthwaite degrees of
-//! freedom. Tiles run alone need not add up to their stream: two models are computed, the
+//! cut into ⌊m ÷ 2⌋ strata where the work's own stratified variance is least (alike tiles
+//! together: the few heavy tiles in small strata, the many light ones in one) and two tiles
+//! drawn from each without replacement (SplitMix64 from the seed, a fixed order: no hash-map
+//! order). The estimate is the combined ratio estimator of stratified sampling (Cochran
+//! 6.11) on the per-tile work; its interval is the wider of two: the per-stratum variance at
+//! the Satterthwaite degrees of freedom, and a pooled one that assumes one coefficient of
+//! variation over the strata (two alike tiles drawn from a stratum cannot make it narrow).
+//! Tiles run alone need not add up to their stream: two models are computed, the
 //! additive one (k = 0) and one with a one-off part k per run measured from the union
 //! (Σ y_t − y(S) = (m − 1)·k); the estimate is their mean and the interval spans both. The
 //! same for every unit's busy cycles, each with its own auxiliary work (the unit's per-tile
@@ -191,7 +194,8 @@ pub(crate) struct SampleInfo {
     pub(crate) union_cycles: Vec<u64>,
     /// The measured one-off cycles k of a run with tiles (the largest over pipelines).
     pub(crate) one_off_cycles: f64,
-    /// The effective (Satterthwaite) degrees of freedom of the frame's interval (the
+    /// The degrees of freedom of the frame's interval: the Satterthwaite df of the
+    /// per-stratum variance, or Σ (n_h − 1) where the pooled variance is the wider (the
     /// fewest over pipelines).
     pub(crate) degrees_of_freedom: f64,
     /// The auxiliary work of the frame's figure over every tile (X).
@@ -364,19 +368,90 @@ pub(crate) fn t_quantile(p: f64, df: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// One stratum of a design: how many tiles it has and the ones drawn from it (raster
-/// indices, or indices into the caller's `key`).
+/// One stratum of a design: its tiles (raster indices, or indices into the caller's `key`)
+/// and the ones drawn from it.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct Stratum {
-    pub(crate) size: usize,
+    pub(crate) members: Vec<usize>,
     pub(crate) drawn: Vec<usize>,
 }
 
+/// The most work a design's stratum search may do (stratum ends tried, about 4·N²), beyond
+/// which the strata are cut at equal tile counts instead: a frame of over about 2 500 tiles
+/// per pipeline (the shipped scenes at 256² have 256). It bounds the search's time (about
+/// 0.1 s) and its table of cut points (at most 12 MB).
+const STRATA_SEARCH_BUDGET: u128 = 25_000_000;
+
+/// Where to cut `x` (sorted ascending) into `takes.len()` strata, stratum h to have
+/// `takes[h]` tiles drawn: the cuts that minimise Σ_h N_h (N_h − n_h) ÷ n_h · S²_h, S²_h the
+/// spread of x in stratum h, i.e. the variance of the stratified estimate of Σ x itself
+/// (dynamic programming over the cut points, exact integer spreads, the first minimum on a
+/// tie). A figure that follows x is then estimated from strata of alike tiles: the rare
+/// heavy tiles get small strata (or are all drawn) and the many light ones share one. None
+/// when the search exceeds the budget.
+fn optimal_cuts(x: &[u64], takes: &[usize]) -> Option<Vec<usize>> {
+    let (n, h) = (x.len(), takes.len());
+    // Longest stratum tried: four times the mean (every stratum fits when n is small).
+    let longest = (4 * n).div_ceil(h).max(*takes.iter().max()?).min(n);
+    if (h as u128) * (n as u128) * (longest as u128) > STRATA_SEARCH_BUDGET {
+        return None;
+    }
+    let mut s1 = vec![0u128; n + 1];
+    let mut s2 = vec![0u128; n + 1];
+    for (i, &v) in x.iter().enumerate() {
+        s1[i + 1] = s1[i] + u128::from(v);
+        s2[i + 1] = s2[i] + u128::from(v) * u128::from(v);
+    }
+    // The cost of stratum x[i..j] with `take` drawn: (N − n)·(N·Σx² − (Σx)²) ÷ (n·(N − 1)).
+    let cost = |i: usize, j: usize, take: usize| -> f64 {
+        let big_n = j - i;
+        if big_n < take {
+            return f64::INFINITY;
+        }
+        if big_n == take {
+            return 0.0;
+        }
+        let (a, b) = (s1[j] - s1[i], s2[j] - s2[i]);
+        let spread = (big_n as u128 * b).saturating_sub(a * a);
+        (big_n - take) as f64 * spread as f64 / (take * (big_n - 1)) as f64
+    };
+    // best[j] (row k): the least cost of cutting x[..j] into k strata; from[k][j]: where the
+    // k-th begins.
+    let mut prev = vec![f64::INFINITY; n + 1];
+    prev[0] = 0.0;
+    let mut from = vec![vec![0u32; n + 1]; h + 1];
+    for k in 1..=h {
+        let mut best = vec![f64::INFINITY; n + 1];
+        for j in 1..=n {
+            for i in j.saturating_sub(longest)..j {
+                let c = prev[i] + cost(i, j, takes[k - 1]);
+                if c < best[j] {
+                    best[j] = c;
+                    from[k][j] = i as u32;
+                }
+            }
+        }
+        prev = best;
+    }
+    if !prev[n].is_finite() {
+        return None;
+    }
+    let mut cuts = vec![n];
+    let mut j = n;
+    for k in (1..=h).rev() {
+        j = from[k][j] as usize;
+        cuts.push(j);
+    }
+    cuts.reverse();
+    Some(cuts)
+}
+
 /// The sample's design for one pipeline's tiles: m = max(⌈FRACTION · N⌉, MIN_TILES) tiles,
-/// sorted by `key[t]` (pipeline, work) and cut into H = ⌊m ÷ 2⌋ strata of equal size, two
-/// tiles drawn from each without replacement (three from the last when m is odd), SplitMix64
-/// from the seed in a fixed order (the same seed picks the same tiles). None for a census:
-/// m reaches N.
+/// sorted by `key[t]` (pipeline, work) and cut into H = ⌊m ÷ 2⌋ strata, two tiles drawn from
+/// each without replacement (three from the last, the heaviest, when m is odd), SplitMix64
+/// from the seed in a fixed order (the same seed picks the same tiles). The strata are cut
+/// where the work's stratified variance is least (`optimal_cuts`), or at equal tile counts
+/// past the search budget. None for a census: m reaches N.
 pub(crate) fn design(key: &[(u32, u64)], fraction: f64, seed: u64) -> Option<Vec<Stratum>> {
     let n = key.len();
     let m = ((fraction * n as f64).ceil() as usize).max(MIN_TILES);
@@ -384,67 +459,91 @@ pub(crate) fn design(key: &[(u32, u64)], fraction: f64, seed: u64) -> Option<Vec
         return None;
     }
     let h = m / 2;
+    let takes: Vec<usize> = (0..h)
+        .map(|s| if s + 1 == h { m - 2 * (h - 1) } else { 2 })
+        .collect();
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_key(|&i| (key[i], i));
+    let work: Vec<u64> = order.iter().map(|&i| key[i].1).collect();
+    // n > m: equal counts give every stratum more than two tiles' worth (n ÷ h > 2).
+    let cuts = optimal_cuts(&work, &takes).unwrap_or_else(|| (0..=h).map(|s| s * n / h).collect());
     let mut rng = SplitMix64(seed);
     let mut strata = Vec::with_capacity(h);
-    for s in 0..h {
-        // n > m, so every stratum has more than two tiles' worth (n ÷ h > 2).
-        let mut st = order[s * n / h..(s + 1) * n / h].to_vec();
-        let take = if s + 1 == h { m - 2 * (h - 1) } else { 2 };
+    for (s, &take) in takes.iter().enumerate() {
+        let mut st = order[cuts[s]..cuts[s + 1]].to_vec();
         for j in 0..take {
             let k = j + rng.below(st.len() - j);
             st.swap(j, k);
         }
         let mut drawn = st[..take].to_vec();
         drawn.sort_unstable();
-        strata.push(Stratum {
-            size: st.len(),
-            drawn,
-        });
+        st.sort_unstable();
+        strata.push(Stratum { members: st, drawn });
     }
     Some(strata)
 }
 
+/// One stratum's observations for `stratified_estimate`: its size N_h, the mean of
+/// max(x, 1)² over all its tiles (for the pooled variance), and per drawn tile (y, x).
+pub(crate) struct StratumObs {
+    pub(crate) size: f64,
+    pub(crate) mean_x2: f64,
+    pub(crate) drawn: Vec<(f64, f64)>,
+}
+
 /// The estimate of one figure (the frame's cycles of one pipeline, or a unit's busy cycles)
-/// and its effective degrees of freedom.
+/// and the degrees of freedom of its interval.
 ///
 /// `q0` is the figure in the run with no tile; `one_off` its measured one-off part k of a
 /// run with tiles (below); `strata` give, per stratum, its size N_h (tiles of the figure's
-/// domain) and, per drawn tile, (y, x): y the tile's own run's figure minus `q0` and
-/// `one_off`, x its auxiliary work; `big_x` the auxiliary work of every tile of the domain;
-/// `alpha` one minus the confidence. The combined ratio estimator of stratified sampling
-/// (Cochran, *Sampling Techniques*, 6.11): R = Σ N_h ȳ_h ÷ Σ N_h x̄_h, estimate
-/// q0 + k + R·X; variance Σ_h N_h²(1 − n_h ÷ N_h)·s²_h ÷ n_h · (X ÷ X̂)², s²_h the spread of
-/// the residuals y − R·x in stratum h; Student's t at the Satterthwaite degrees of freedom
-/// (v² ÷ Σ a_h² ÷ (n_h − 1), a_h the strata's terms; at most Σ (n_h − 1), at least 1).
-/// Without auxiliary work (a unit with no work in the drawn tiles) the tile count stands in.
-/// Without a stratum of two drawn tiles there is no interval.
+/// domain), the mean of max(x, 1)² over its tiles and, per drawn tile, (y, x): y the tile's
+/// own run's figure minus `q0` and `one_off`, x its auxiliary work; `big_x` the auxiliary
+/// work of every tile of the domain; `alpha` one minus the confidence. The combined ratio
+/// estimator of stratified sampling (Cochran, *Sampling Techniques*, 6.11):
+/// R = Σ N_h ȳ_h ÷ Σ N_h x̄_h, estimate q0 + k + R·X. Its variance two ways, the interval
+/// the wider of the two:
+///
+/// - per stratum: Σ_h N_h²(1 − n_h ÷ N_h)·s²_h ÷ n_h · (X ÷ X̂)², s²_h the spread of the
+///   residuals y − R·x in stratum h, Student's t at the Satterthwaite degrees of freedom
+///   (v² ÷ Σ a_h² ÷ (n_h − 1), a_h the strata's terms; at most Σ (n_h − 1), at least 1).
+///   It assumes nothing about how the spread differs between strata, but two tiles per
+///   stratum give it about one degree of freedom each, and two alike tiles drawn from a
+///   stratum of unlike ones give it a spread of zero;
+/// - pooled: the residuals relative to their work, (y − R·x) ÷ max(x, 1), are assumed to
+///   share one spread σ² over the strata (a constant coefficient of variation), estimated
+///   from all strata at once with Σ (n_h − 1) degrees of freedom; stratum h's term is
+///   N_h²(1 − n_h ÷ N_h)·σ²·mean(max(x, 1)²) ÷ n_h · (X ÷ X̂)².
+///
+/// Over every possible sample of every shipped scene × architecture at 64² the wider of
+/// the two held the true cycles in 98 % of samples, the per-stratum one alone in 95 %
+/// (docs/PERFORMANCE.md, "Fast modes"). Without auxiliary work (a unit with no work in the
+/// drawn tiles) the tile count stands in. Without a stratum of two drawn tiles there is no
+/// interval.
 pub(crate) fn stratified_estimate(
     q0: f64,
     one_off: f64,
-    strata: &[(f64, Vec<(f64, f64)>)],
+    strata: &[StratumObs],
     big_x: f64,
     alpha: f64,
 ) -> (Interval, f64) {
     let x_hat: f64 = strata
         .iter()
-        .filter(|(_, o)| !o.is_empty())
-        .map(|(n, o)| n * o.iter().map(|v| v.1).sum::<f64>() / o.len() as f64)
+        .filter(|s| !s.drawn.is_empty())
+        .map(|s| s.size * s.drawn.iter().map(|v| v.1).sum::<f64>() / s.drawn.len() as f64)
         .sum();
     let by_work = big_x > 0.0 && x_hat > 0.0;
     let aux = |v: &(f64, f64)| if by_work { v.1 } else { 1.0 };
     let big_a = if by_work {
         big_x
     } else {
-        strata.iter().map(|s| s.0).sum()
+        strata.iter().map(|s| s.size).sum()
     };
     let mean = |o: &[(f64, f64)], f: &dyn Fn(&(f64, f64)) -> f64| {
         o.iter().map(f).sum::<f64>() / o.len() as f64
     };
-    let live = || strata.iter().filter(|(_, o)| !o.is_empty());
-    let a_hat: f64 = live().map(|(n, o)| n * mean(o, &aux)).sum();
-    let y_hat: f64 = live().map(|(n, o)| n * mean(o, &|v| v.0)).sum();
+    let live = || strata.iter().filter(|s| !s.drawn.is_empty());
+    let a_hat: f64 = live().map(|s| s.size * mean(&s.drawn, &aux)).sum();
+    let y_hat: f64 = live().map(|s| s.size * mean(&s.drawn, &|v| v.0)).sum();
     if a_hat <= 0.0 {
         return (
             Interval {
@@ -459,15 +558,24 @@ pub(crate) fn stratified_estimate(
     let estimate = (q0 + one_off + r * big_a).max(0.0);
     let scale = (big_a / a_hat).powi(2);
     let (mut v, mut den, mut dfmax) = (0.0, 0.0, 0.0);
-    for (n, o) in live().filter(|(_, o)| o.len() >= 2) {
+    let (mut pooled_ss, mut pooled_w) = (0.0, 0.0);
+    let centred_ss = |e: &[f64]| {
+        let mu = e.iter().sum::<f64>() / e.len() as f64;
+        e.iter().map(|x| (x - mu).powi(2)).sum::<f64>()
+    };
+    for s in live().filter(|s| s.drawn.len() >= 2) {
+        let (n, o) = (s.size, &s.drawn);
         let k = o.len() as f64;
         let e: Vec<f64> = o.iter().map(|p| p.0 - r * aux(p)).collect();
-        let mu = e.iter().sum::<f64>() / k;
-        let s2 = e.iter().map(|x| (x - mu).powi(2)).sum::<f64>() / (k - 1.0);
-        let a = n * n * (1.0 - k / n).max(0.0) * s2 / k * scale;
+        let s2 = centred_ss(&e) / (k - 1.0);
+        let fpc = n * n * (1.0 - k / n).max(0.0) / k * scale;
+        let a = fpc * s2;
         v += a;
         den += a * a / (k - 1.0);
         dfmax += k - 1.0;
+        let rel: Vec<f64> = o.iter().zip(&e).map(|(p, e)| e / aux(p).max(1.0)).collect();
+        pooled_ss += centred_ss(&rel);
+        pooled_w += fpc * if by_work { s.mean_x2 } else { 1.0 };
     }
     if dfmax == 0.0 {
         return (
@@ -484,7 +592,13 @@ pub(crate) fn stratified_estimate(
     } else {
         dfmax
     };
-    let half = t_quantile(1.0 - alpha / 2.0, df) * v.sqrt();
+    let per_stratum = t_quantile(1.0 - alpha / 2.0, df) * v.sqrt();
+    let pooled = t_quantile(1.0 - alpha / 2.0, dfmax) * (pooled_ss / dfmax * pooled_w).sqrt();
+    let (half, df) = if pooled > per_stratum {
+        (pooled, dfmax)
+    } else {
+        (per_stratum, df)
+    };
     (
         Interval {
             estimate,
@@ -548,125 +662,101 @@ pub(crate) struct Sampled {
     pub(crate) info: SampleInfo,
 }
 
-/// `--sample FRACTION --seed SEED` on a prepared frame: `per_tile` is the bit-true model's
-/// work per tile (`vv_pipeline::render_per_tile`).
-pub(crate) fn sampled(
-    setup: &vv_pipeline::functional::Setup<'_>,
+/// The screen's tiles as the sample sees them: their pixels and pipelines.
+struct Tiles {
+    w: u32,
+    h: u32,
+    ts: u32,
+    tiles_x: u32,
+    pipes: u32,
+    mapping: Mapping,
+    n: usize,
+}
+
+impl Tiles {
+    fn new(setup: &vv_pipeline::functional::Setup<'_>, n: usize) -> Self {
+        let c = &setup.arch.cycle;
+        Tiles {
+            w: setup.width,
+            h: setup.height,
+            ts: c.tile_size,
+            tiles_x: setup.width.div_ceil(c.tile_size),
+            pipes: c.pipelines.max(1),
+            mapping: c.mapping,
+            n,
+        }
+    }
+
+    fn pipe_of(&self, t: usize) -> u32 {
+        let (tx, ty) = (t as u32 % self.tiles_x, t as u32 / self.tiles_x);
+        pipeline_of(self.mapping, tx, ty, self.pipes)
+    }
+
+    fn px(&self, t: usize) -> u64 {
+        let (x0, y0) = (
+            (t as u32 % self.tiles_x) * self.ts,
+            (t as u32 / self.tiles_x) * self.ts,
+        );
+        u64::from(((x0 + self.ts).min(self.w) - x0) * ((y0 + self.ts).min(self.h) - y0))
+    }
+
+    /// Every tile's auxiliary work for the frame's figure.
+    fn frame_work(&self, per_tile: &[Counters], arch: &ArchConfig) -> Vec<u64> {
+        (0..self.n)
+            .map(|t| auxiliary(None, &per_tile[t], arch, self.px(t)).0)
+            .collect()
+    }
+
+    /// Each pipeline's tiles sampled on their own (every run is one pipeline's: docs/
+    /// PERFORMANCE.md, "Fast modes"): the strata with their pipeline, None for a census
+    /// (a pipeline whose sample would reach all its tiles).
+    fn draw(&self, frame_x: &[u64], fraction: f64, seed: u64) -> Option<Vec<(u32, Stratum)>> {
+        let mut strata: Vec<(u32, Stratum)> = Vec::new();
+        for p in 0..self.pipes {
+            let own: Vec<usize> = (0..self.n).filter(|&t| self.pipe_of(t) == p).collect();
+            let sub: Vec<(u32, u64)> = own.iter().map(|&t| (p, frame_x[t])).collect();
+            let mix = seed ^ u64::from(p).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            match design(&sub, fraction, if p == 0 { seed } else { mix }) {
+                Some(ss) => strata.extend(ss.into_iter().map(|s| {
+                    (
+                        p,
+                        Stratum {
+                            members: s.members.into_iter().map(|i| own[i]).collect(),
+                            drawn: s.drawn.into_iter().map(|i| own[i]).collect(),
+                        },
+                    )
+                })),
+                None if own.is_empty() => {}
+                None => return None,
+            }
+        }
+        (!strata.is_empty()).then_some(strata)
+    }
+}
+
+/// The estimates from one sample's runs.
+pub(crate) struct Estimates {
+    pub(crate) cycles: Interval,
+    pub(crate) units: BTreeMap<String, UnitEstimate>,
+    /// The largest one-off part k over pipelines, and the fewest degrees of freedom.
+    one_off: f64,
+    df: f64,
+}
+
+/// The estimator (module comment) on a sample's runs: `o0` the run with no tile, `single`
+/// every drawn tile's own run, `union` each pipeline's drawn tiles together.
+fn estimate(
+    tiles: &Tiles,
     per_tile: &[Counters],
-    fraction: f64,
-    seed: u64,
-) -> Result<Sampled, Fail> {
-    let arch = &setup.arch;
-    let c = &arch.cycle;
-    let (w, h) = (setup.width, setup.height);
-    let ts = c.tile_size;
-    let tiles_x = w.div_ceil(ts);
-    let n = per_tile.len();
-    let pipe_of = |t: usize| {
-        let (tx, ty) = (t as u32 % tiles_x, t as u32 / tiles_x);
-        pipeline_of(c.mapping, tx, ty, c.pipelines.max(1))
-    };
-    let tile_px = |t: usize| {
-        let (x0, y0) = ((t as u32 % tiles_x) * ts, (t as u32 / tiles_x) * ts);
-        u64::from(((x0 + ts).min(w) - x0) * ((y0 + ts).min(h) - y0))
-    };
-    let frame_x: Vec<u64> = (0..n)
-        .map(|t| auxiliary(None, &per_tile[t], arch, tile_px(t)).0)
-        .collect();
-    let key: Vec<(u32, u64)> = (0..n).map(|t| (pipe_of(t), frame_x[t])).collect();
-    let mut info = SampleInfo {
-        fraction,
-        seed,
-        tiles: n,
-        tile_size: ts,
-        tiles_sampled: n,
-        strata: 1,
-        census: true,
-        confidence: 0.95,
-        runs: 1,
-        simulated_cycles: 0,
-        sampled_tiles: Vec::new(),
-        empty_cycles: 0,
-        tile_cycles: Vec::new(),
-        tile_work: Vec::new(),
-        union_cycles: Vec::new(),
-        one_off_cycles: 0.0,
-        degrees_of_freedom: 0.0,
-        total_work: frame_x.iter().sum(),
-    };
-    let mut units = BTreeMap::new();
-    // Each pipeline's tiles are sampled on their own, so every run is one pipeline's
-    // (docs/PERFORMANCE.md, "Fast modes").
-    let pipes = c.pipelines.max(1);
-    let mut strata: Vec<(u32, Stratum)> = Vec::new();
-    let mut census = false;
-    for p in 0..pipes {
-        let own: Vec<usize> = (0..n).filter(|&t| pipe_of(t) == p).collect();
-        let sub: Vec<(u32, u64)> = own.iter().map(|&t| key[t]).collect();
-        let mix = seed ^ u64::from(p).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        match design(&sub, fraction, if p == 0 { seed } else { mix }) {
-            Some(ss) => strata.extend(ss.into_iter().map(|s| {
-                (
-                    p,
-                    Stratum {
-                        size: s.size,
-                        drawn: s.drawn.into_iter().map(|i| own[i]).collect(),
-                    },
-                )
-            })),
-            None if own.is_empty() => {}
-            None => census = true,
-        }
-    }
-    if census || strata.is_empty() {
-        let run = vv_cycle::run(setup).map_err(crate::failure::sim_failure)?;
-        let o = observe(&run, arch);
-        info.simulated_cycles = o.cycles;
-        for (k, b) in o.busy {
-            units.insert(
-                k,
-                UnitEstimate {
-                    busy: Interval::exact(b as f64),
-                },
-            );
-        }
-        return Ok(Sampled {
-            cycles: Interval::exact(o.cycles as f64),
-            units,
-            info,
-        });
-    }
-    let run_of = |tiles: &mut dyn Iterator<Item = usize>| -> Result<Observed, Fail> {
-        let mut mask = vec![false; n];
-        for t in tiles {
-            mask[t] = true;
-        }
-        let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
-        Ok(observe(&run, arch))
-    };
-    let o0 = run_of(&mut std::iter::empty())?;
-    let mut sim = o0.cycles;
-    // Every drawn tile alone, then every pipeline's drawn tiles together (the union, which
-    // measures how far tiles run alone do not add up: the one-off part k below).
+    arch: &ArchConfig,
+    strata: &[(u32, Stratum)],
+    o0: &Observed,
+    single: &BTreeMap<usize, Observed>,
+    union: &[Option<Observed>],
+) -> Estimates {
+    let n = tiles.n;
+    let pipes = tiles.pipes;
     let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
-    let mut single: BTreeMap<usize, Observed> = BTreeMap::new();
-    for &t in &drawn {
-        let o = run_of(&mut std::iter::once(t))?;
-        sim += o.cycles;
-        single.insert(t, o);
-    }
-    let mut union: Vec<Option<Observed>> = Vec::with_capacity(pipes as usize);
-    for p in 0..pipes {
-        let mine: Vec<usize> = drawn.iter().copied().filter(|&t| pipe_of(t) == p).collect();
-        if mine.is_empty() {
-            union.push(None);
-            continue;
-        }
-        let o = run_of(&mut mine.into_iter())?;
-        sim += o.cycles;
-        union.push(Some(o));
-    }
-    let sampled = drawn.len();
     // One figure over the domain `pipe` (None: every pipeline's tiles), with the figure
     // `q` of a run and its auxiliary work per tile. The one-off part k: the drawn tiles' own
     // runs add up to n·k + R·x(S), their union to k + R·x(S) (per pipeline), so
@@ -676,13 +766,13 @@ pub(crate) fn sampled(
                   alpha: f64,
                   q: &dyn Fn(&Observed) -> u64|
      -> (Interval, f64, f64) {
-        let q0 = q(&o0) as f64;
+        let q0 = q(o0) as f64;
         let aux: Vec<u64> = (0..n)
-            .map(|t| auxiliary(unit, &per_tile[t], arch, tile_px(t)).0)
+            .map(|t| auxiliary(unit, &per_tile[t], arch, tiles.px(t)).0)
             .collect();
         let in_domain = |p: u32| pipe.is_none_or(|d| d == p);
         let big_x: f64 = (0..n)
-            .filter(|&t| in_domain(pipe_of(t)))
+            .filter(|&t| in_domain(tiles.pipe_of(t)))
             .map(|t| aux[t] as f64)
             .sum();
         let (mut gap, mut dof) = (0.0, 0.0);
@@ -693,7 +783,7 @@ pub(crate) fn sampled(
             let mine: Vec<usize> = drawn
                 .iter()
                 .copied()
-                .filter(|&t| pipe_of(t) == p as u32)
+                .filter(|&t| tiles.pipe_of(t) == p as u32)
                 .collect();
             let alone: f64 = mine.iter().map(|t| q(&single[t]) as f64 - q0).sum();
             gap += alone - (q(u) as f64 - q0);
@@ -701,17 +791,22 @@ pub(crate) fn sampled(
         }
         let one_off = if dof > 0.0 { gap / dof } else { 0.0 };
         let with = |k: f64| {
-            let obs: Vec<(f64, Vec<(f64, f64)>)> = strata
+            let obs: Vec<StratumObs> = strata
                 .iter()
                 .filter(|(p, _)| in_domain(*p))
-                .map(|(_, s)| {
-                    (
-                        s.size as f64,
-                        s.drawn
-                            .iter()
-                            .map(|t| (q(&single[t]) as f64 - q0 - k, aux[*t] as f64))
-                            .collect(),
-                    )
+                .map(|(_, s)| StratumObs {
+                    size: s.members.len() as f64,
+                    mean_x2: s
+                        .members
+                        .iter()
+                        .map(|&t| (aux[t].max(1) as f64).powi(2))
+                        .sum::<f64>()
+                        / s.members.len() as f64,
+                    drawn: s
+                        .drawn
+                        .iter()
+                        .map(|t| (q(&single[t]) as f64 - q0 - k, aux[*t] as f64))
+                        .collect(),
                 })
                 .collect();
             stratified_estimate(q0, k, &obs, big_x, alpha)
@@ -753,29 +848,229 @@ pub(crate) fn sampled(
         low: max_of(per.iter().map(|i| i.0.low).collect()),
         high: max_of(per.iter().map(|i| i.0.high).collect()),
     };
+    let mut units = BTreeMap::new();
     for k in o0.busy.keys() {
         let (busy, _, _) = figure(Some(k), unit_pipe(k), 0.05, &|o| {
             o.busy.get(k).copied().unwrap_or(0)
         });
         units.insert(k.clone(), UnitEstimate { busy });
     }
-    info.tiles_sampled = sampled;
+    Estimates {
+        cycles,
+        units,
+        one_off: per.iter().map(|i| i.2).fold(f64::NEG_INFINITY, f64::max),
+        df: per.iter().map(|i| i.1).fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// `--sample FRACTION --seed SEED` on a prepared frame: `per_tile` is the bit-true model's
+/// work per tile (`vv_pipeline::render_per_tile`).
+pub(crate) fn sampled(
+    setup: &vv_pipeline::functional::Setup<'_>,
+    per_tile: &[Counters],
+    fraction: f64,
+    seed: u64,
+) -> Result<Sampled, Fail> {
+    let arch = &setup.arch;
+    let n = per_tile.len();
+    let tiles = Tiles::new(setup, n);
+    let frame_x = tiles.frame_work(per_tile, arch);
+    let mut info = SampleInfo {
+        fraction,
+        seed,
+        tiles: n,
+        tile_size: tiles.ts,
+        tiles_sampled: n,
+        strata: 1,
+        census: true,
+        confidence: 0.95,
+        runs: 1,
+        simulated_cycles: 0,
+        sampled_tiles: Vec::new(),
+        empty_cycles: 0,
+        tile_cycles: Vec::new(),
+        tile_work: Vec::new(),
+        union_cycles: Vec::new(),
+        one_off_cycles: 0.0,
+        degrees_of_freedom: 0.0,
+        total_work: frame_x.iter().sum(),
+    };
+    let Some(strata) = tiles.draw(&frame_x, fraction, seed) else {
+        let run = vv_cycle::run(setup).map_err(crate::failure::sim_failure)?;
+        let o = observe(&run, arch);
+        info.simulated_cycles = o.cycles;
+        let units = o
+            .busy
+            .into_iter()
+            .map(|(k, b)| {
+                (
+                    k,
+                    UnitEstimate {
+                        busy: Interval::exact(b as f64),
+                    },
+                )
+            })
+            .collect();
+        return Ok(Sampled {
+            cycles: Interval::exact(o.cycles as f64),
+            units,
+            info,
+        });
+    };
+    let run_of = |tiles: &mut dyn Iterator<Item = usize>| -> Result<Observed, Fail> {
+        let mut mask = vec![false; n];
+        for t in tiles {
+            mask[t] = true;
+        }
+        let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
+        Ok(observe(&run, arch))
+    };
+    let o0 = run_of(&mut std::iter::empty())?;
+    let mut sim = o0.cycles;
+    // Every drawn tile alone, then every pipeline's drawn tiles together (the union, which
+    // measures how far tiles run alone do not add up: the one-off part k).
+    let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
+    let mut single: BTreeMap<usize, Observed> = BTreeMap::new();
+    for &t in &drawn {
+        let o = run_of(&mut std::iter::once(t))?;
+        sim += o.cycles;
+        single.insert(t, o);
+    }
+    let mut union: Vec<Option<Observed>> = Vec::with_capacity(tiles.pipes as usize);
+    for p in 0..tiles.pipes {
+        let mine: Vec<usize> = drawn
+            .iter()
+            .copied()
+            .filter(|&t| tiles.pipe_of(t) == p)
+            .collect();
+        if mine.is_empty() {
+            union.push(None);
+            continue;
+        }
+        let o = run_of(&mut mine.into_iter())?;
+        sim += o.cycles;
+        union.push(Some(o));
+    }
+    let e = estimate(&tiles, per_tile, arch, &strata, &o0, &single, &union);
+    info.tiles_sampled = drawn.len();
     info.strata = strata.len();
     info.census = false;
-    info.runs = 1 + sampled + union.iter().flatten().count();
+    info.runs = 1 + drawn.len() + union.iter().flatten().count();
     info.simulated_cycles = sim;
     info.empty_cycles = o0.cycles;
     info.tile_cycles = drawn.iter().map(|t| single[t].cycles).collect();
     info.tile_work = drawn.iter().map(|&t| frame_x[t]).collect();
     info.union_cycles = union.iter().flatten().map(|o| o.cycles).collect();
-    info.one_off_cycles = per.iter().map(|i| i.2).fold(f64::NEG_INFINITY, f64::max);
-    info.degrees_of_freedom = per.iter().map(|i| i.1).fold(f64::INFINITY, f64::min);
+    info.one_off_cycles = e.one_off;
+    info.degrees_of_freedom = e.df;
     info.sampled_tiles = drawn;
     Ok(Sampled {
-        cycles,
-        units,
+        cycles: e.cycles,
+        units: e.units,
         info,
     })
+}
+
+/// Every tile of a one-pipeline frame run alone, once, so that the sample's estimator can be
+/// scored on many designs for the price of about one full run (`vvsim accuracy --resample`,
+/// docs/PERFORMANCE.md, "Fast modes"). A design's union run is not made but modelled: the
+/// drawn tiles' own runs less the frame's own one-off part per extra tile,
+/// C(S) = C(∅) + Σ_{t∈S} y_t − (|S| − 1)·k̄, k̄ = (Σ_all y_t − (C(frame) − C(∅))) ÷ (N − 1)
+/// (per figure: the cycles and each unit's busy cycles).
+pub(crate) struct TileRuns<'a> {
+    tiles: Tiles,
+    per_tile: &'a [Counters],
+    arch: &'a ArchConfig,
+    frame_x: Vec<u64>,
+    o0: Observed,
+    alone: Vec<Observed>,
+    frame: Observed,
+}
+
+impl<'a> TileRuns<'a> {
+    /// None for a frame of several pipelines (their union runs are not additive across
+    /// pipelines) or of one tile.
+    pub(crate) fn measure(
+        setup: &'a vv_pipeline::functional::Setup<'a>,
+        per_tile: &'a [Counters],
+        frame: &vv_cycle::CycleRun,
+    ) -> Result<Option<Self>, Fail> {
+        let arch = &setup.arch;
+        let n = per_tile.len();
+        let tiles = Tiles::new(setup, n);
+        if tiles.pipes > 1 || n < 2 {
+            return Ok(None);
+        }
+        let run_of = |t: Option<usize>| -> Result<Observed, Fail> {
+            let mut mask = vec![false; n];
+            if let Some(t) = t {
+                mask[t] = true;
+            }
+            let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
+            Ok(observe(&run, arch))
+        };
+        let o0 = run_of(None)?;
+        let alone = (0..n).map(|t| run_of(Some(t))).collect::<Result<_, _>>()?;
+        Ok(Some(TileRuns {
+            frame_x: tiles.frame_work(per_tile, arch),
+            tiles,
+            per_tile,
+            arch,
+            o0,
+            alone,
+            frame: observe(frame, arch),
+        }))
+    }
+
+    /// The sample of FRACTION drawn with SEED, estimated from the recorded runs; None for a
+    /// census.
+    pub(crate) fn resample(&self, fraction: f64, seed: u64) -> Option<Estimates> {
+        let strata = self.tiles.draw(&self.frame_x, fraction, seed)?;
+        let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
+        let single: BTreeMap<usize, Observed> = drawn
+            .iter()
+            .map(|&t| {
+                let o = &self.alone[t];
+                (
+                    t,
+                    Observed {
+                        cycles: o.cycles,
+                        busy: o.busy.clone(),
+                    },
+                )
+            })
+            .collect();
+        let union = |q: &dyn Fn(&Observed) -> u64| -> u64 {
+            let q0 = q(&self.o0) as f64;
+            let all: f64 = self.alone.iter().map(|o| q(o) as f64 - q0).sum();
+            let k = (all - (q(&self.frame) as f64 - q0)) / (self.tiles.n - 1) as f64;
+            let mine: f64 = drawn.iter().map(|&t| q(&self.alone[t]) as f64 - q0).sum();
+            (q0 + mine - (drawn.len() - 1) as f64 * k).round().max(0.0) as u64
+        };
+        let u = Observed {
+            cycles: union(&|o| o.cycles),
+            busy: self
+                .o0
+                .busy
+                .keys()
+                .map(|k| (k.clone(), union(&|o| o.busy.get(k).copied().unwrap_or(0))))
+                .collect(),
+        };
+        Some(estimate(
+            &self.tiles,
+            self.per_tile,
+            self.arch,
+            &strata,
+            &self.o0,
+            &single,
+            &[Some(u)],
+        ))
+    }
+
+    /// The frame's true cycles and units' busy cycles.
+    pub(crate) fn truth(&self) -> (u64, &BTreeMap<String, u64>) {
+        (self.frame.cycles, &self.frame.busy)
+    }
 }
 
 /// What a fast mode computed.
@@ -1057,7 +1352,7 @@ mod tests {
         // Stratum h holds the work octile h; two distinct tiles of it drawn.
         let mut all: Vec<usize> = Vec::new();
         for (h, st) in s.iter().enumerate() {
-            assert_eq!((st.size, st.drawn.len()), (8, 2));
+            assert_eq!((st.members.len(), st.drawn.len()), (8, 2));
             for &t in &st.drawn {
                 assert_eq!(key[t].1 / 8, h as u64, "{st:?}");
                 all.push(t);
@@ -1078,10 +1373,19 @@ mod tests {
         assert!(design(&key[..6], 0.1, 5).is_none(), "six tiles: a census");
     }
 
+    fn obs(size: f64, drawn: Vec<(f64, f64)>) -> StratumObs {
+        let mean_x2 = drawn.iter().map(|p| p.1.max(1.0).powi(2)).sum::<f64>() / drawn.len() as f64;
+        StratumObs {
+            size,
+            mean_x2,
+            drawn,
+        }
+    }
+
     #[test]
     fn a_figure_proportional_to_its_work_is_estimated_exactly() {
         // y = 3·x in every tile, one-off part 50 on top of q0 = 100: exact, no spread.
-        let st = |v: &[f64]| (8.0, v.iter().map(|&x| (3.0 * x, x)).collect::<Vec<_>>());
+        let st = |v: &[f64]| obs(8.0, v.iter().map(|&x| (3.0 * x, x)).collect());
         let strata = [st(&[10.0, 20.0]), st(&[40.0, 60.0])];
         let (i, df) = stratified_estimate(100.0, 50.0, &strata, 1000.0, 0.05);
         assert!((i.estimate - 3150.0).abs() < 1e-9, "{i:?}");
@@ -1090,16 +1394,62 @@ mod tests {
         // A spread in one stratum widens the interval; its df is that stratum's alone.
         let strata = [
             st(&[10.0, 20.0]),
-            (8.0, vec![(2.0 * 50.0, 50.0), (4.0 * 50.0, 50.0)]),
+            obs(8.0, vec![(2.0 * 50.0, 50.0), (4.0 * 50.0, 50.0)]),
         ];
         let (i, df) = stratified_estimate(100.0, 0.0, &strata, 1000.0, 0.05);
         assert!(i.low.unwrap() < i.estimate && i.high.unwrap() > i.estimate);
         assert!((df - 1.0).abs() < 1e-9, "{df}");
         assert!(i.contains(i.estimate) && !i.contains(1e9));
         // One tile per stratum: an estimate without an interval.
-        let strata = [(8.0, vec![(30.0, 10.0)]), (8.0, vec![(120.0, 40.0)])];
+        let strata = [obs(8.0, vec![(30.0, 10.0)]), obs(8.0, vec![(120.0, 40.0)])];
         let (i, _) = stratified_estimate(100.0, 0.0, &strata, 1000.0, 0.05);
         assert!(i.low.is_none() && i.high.is_none());
         assert!((i.estimate - 3100.0).abs() < 1e-9);
+    }
+
+    /// Two alike tiles drawn from each heavy stratum give the per-stratum variance a spread
+    /// of nearly zero there, and its interval rests on the light stratum's spread at one
+    /// degree of freedom; the pooled variance carries that spread, relative to the work, to
+    /// the heavy strata: a wider interval at the pooled Σ (n_h − 1) = 3 degrees of freedom.
+    #[test]
+    fn the_pooled_variance_widens_an_interval_a_lucky_pair_made_narrow() {
+        let strata = [
+            obs(8.0, vec![(50.0, 100.0), (150.0, 100.0)]),
+            obs(8.0, vec![(3000.0, 1000.0), (3000.1, 1000.0)]),
+            obs(8.0, vec![(3000.0, 1000.0), (3000.1, 1000.0)]),
+        ];
+        let (i, df) = stratified_estimate(0.0, 0.0, &strata, 16800.0, 0.05);
+        assert_eq!(df, 3.0, "the pooled interval is the wider: {i:?}");
+        // The per-stratum half-width: the light stratum's spread (s² = 5 000) at one df.
+        let fpc = 64.0 * (1.0 - 2.0 / 8.0) / 2.0;
+        let per = t_quantile(0.975, 1.0) * (fpc * 5000.0f64).sqrt();
+        let half = i.high.unwrap() - i.estimate;
+        assert!(half > 1.5 * per, "{half} {per}");
+    }
+
+    /// The strata are cut where alike tiles lie together: twelve light tiles and four heavy
+    /// ones, two strata of two drawn plus one of two, give the heavy ones a stratum of
+    /// their own instead of mixing two light ones in (equal counts would cut 5 / 5 / 6).
+    #[test]
+    fn the_strata_gather_alike_tiles() {
+        let mut key: Vec<(u32, u64)> = (0..12).map(|i| (0, 100 + i)).collect();
+        key.extend((0..4).map(|i| (0, 5000 + i)));
+        let s = design(&key, 0.05, 1).unwrap();
+        let heavy: Vec<usize> = (12..16).collect();
+        assert!(s.iter().any(|st| st.members == heavy), "{s:?}");
+        assert_eq!(s.iter().map(|st| st.members.len()).sum::<usize>(), 16);
+        assert!(s
+            .iter()
+            .all(|st| st.drawn.len() == 2 && st.drawn.iter().all(|t| st.members.contains(t))));
+        // Evenly spread work: equal counts are the least spread.
+        let w: Vec<u64> = (0..20).collect();
+        assert_eq!(optimal_cuts(&w, &[2; 4]).unwrap(), [0, 5, 10, 15, 20]);
+        // Past the search budget (3 000 tiles, 750 strata): equal counts.
+        let key: Vec<(u32, u64)> = (0..3000).map(|i| (0, (i * i) as u64)).collect();
+        let takes = [2; 750];
+        let sorted: Vec<u64> = key.iter().map(|k| k.1).collect();
+        assert!(optimal_cuts(&sorted, &takes).is_none());
+        let s = design(&key, 0.5, 1).unwrap();
+        assert!(s.iter().all(|st| st.members.len() == 4), "equal counts");
     }
 }
