@@ -929,17 +929,18 @@ impl<'a> Setup<'a> {
     /// texture read once at the LOD of that length, and their density-weighted mix. None
     /// when the media have no density there.
     pub fn sample_media<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> Option<Medium> {
-        self.sample_media_reads(leaf, sink, |_, _, _| {})
+        self.sample_media_reads(leaf, sink, |_, _, _, _, _| {})
     }
 
-    /// [`Setup::sample_media`], also handing each texture read's texture and address words
-    /// (coordinates, LOD) to `f` as the filter uses them: the texture unit takes its texel cache's addresses from here instead of
-    /// computing them a second time.
+    /// [`Setup::sample_media`], also handing every texel the filters read to `f` as
+    /// (texture, level, x, y, z), in the order they read them (`texture::sample_taps`): the
+    /// texture unit takes its texel cache's addresses from here instead of computing them a
+    /// second time.
     pub fn sample_media_reads<S: EventSink>(
         &self,
         leaf: &Leaf,
         sink: &mut S,
-        mut f: impl FnMut(usize, [i128; 3], i128),
+        mut f: impl FnMut(usize, usize, usize, usize, usize),
     ) -> Option<Medium> {
         let Leaf::Segment {
             pixel,
@@ -961,8 +962,10 @@ impl<'a> Setup<'a> {
             let texel = mc.texture.map(|t| {
                 let tex = &self.scene.textures[t];
                 let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
-                f(t, uvw, lod);
-                texture::sample(tex, &self.texels[t], uvw, lod, &self.u, sink)
+                let words = &self.texels[t];
+                texture::sample_taps(tex, words, uvw, lod, &self.u, sink, |l, x, y, z| {
+                    f(t, l, x, y, z)
+                })
             });
             let (s, c) = texture::medium(mc, texel, &self.u, sink);
             texture::mix_add(&mut mix, s, c, &self.u, sink);

@@ -3,10 +3,9 @@
 //!
 //! The values come from the texture datapath (`Setup::sample_media`, the same step the
 //! functional model runs); the cache and memory only decide *when* an item may leave. Which
-//! texels a read touches comes from the same coordinate and LOD words the filter uses
-//! (`Setup::sample_media_reads` hands them over as it computes them,
-//! `datapath::texture::for_each_tap`), so the lines fetched are the
-//! lines the filter reads.
+//! texels a read touches comes from the filter itself (`Setup::sample_media_reads` hands
+//! every tap over as the filter reads it, `datapath::texture::sample_taps`), so the lines
+//! fetched are the lines the filter reads and no tap is computed twice.
 //!
 //! Cost model: a textured item occupies the address/filter stage for max(⌈taps /
 //! taps_per_cycle⌉, bank cycles, 1) cycles, where taps are the texels its filters read (1
@@ -22,7 +21,6 @@ use crate::cache::TexelCache;
 use crate::msg::Msg;
 use std::collections::VecDeque;
 use vv_fixed::DatapathRegistry;
-use vv_pipeline::datapath::texture;
 use vv_pipeline::functional::{Leaf, Setup};
 use vv_pipeline::timing::TextureParams;
 use vv_sim::{Ctx, FifoId, StatDesc, Tick, Unit};
@@ -85,9 +83,6 @@ pub struct TextureUnit<'s, 'a> {
     stage_free: u64,
     lines: Vec<u64>,
     spare: Vec<Vec<u64>>,
-    /// The current item's texture reads (texture, coordinate words, LOD word), as the
-    /// datapath step computed them.
-    reads: Vec<(usize, [i128; 3], i128)>,
     reg: DatapathRegistry,
     pub stats: TextureStats,
     stage_cycles: u64,
@@ -157,35 +152,12 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             stage_free: 0,
             lines: Vec::with_capacity(max_lines),
             spare: (0..slots).map(|_| Vec::with_capacity(max_lines)).collect(),
-            reads: Vec::with_capacity(setup.scene.objects.len()),
             reg,
             stats: TextureStats::default(),
             stage_cycles: 0,
             taps: 0,
             lookups: 0,
         }
-    }
-
-    /// The cache lines (deduplicated, in `self.lines`) and texel count of the current
-    /// item's reads (`self.reads`): the texels the filter reads, from the address words the
-    /// datapath step used (`Setup::sample_media_reads`, `texture::for_each_tap`).
-    fn footprint(&mut self) -> u64 {
-        self.lines.clear();
-        let mut texels = 0;
-        let (setup, bases, cache, lines) = (self.setup, &self.bases, &self.cache, &mut self.lines);
-        for &(t, uvw, lod) in &self.reads {
-            let tex = &setup.scene.textures[t];
-            texture::for_each_tap(tex, uvw, lod, &setup.u, |lv, x, y, z| {
-                let [nx, ny, _] = tex.levels[lv].dims;
-                let addr = bases[t][lv] + ((z * ny + y) * nx + x) as u64;
-                let line = cache.line_of(addr);
-                if !lines.contains(&line) {
-                    lines.push(line);
-                }
-                texels += 1;
-            });
-        }
-        texels
     }
 
     /// Cycles the banked cache needs for `self.lines`: the most lines in one bank.
@@ -281,17 +253,28 @@ impl<'s, 'a> TextureUnit<'s, 'a> {
             let mut slot_ready = now + 1;
             let mut staged = false;
             if let Msg::Work(w) = &mut m {
-                self.reads.clear();
+                // The footprint: the cache lines the filters read (deduplicated, in
+                // `self.lines`) and their texel count, as the datapath step reads them.
+                self.lines.clear();
+                let mut taps = 0;
                 if matches!(w.leaf, Leaf::Segment { .. }) {
-                    let reads = &mut self.reads;
+                    let (bases, cache, found) = (&self.bases, &self.cache, &mut self.lines);
+                    let textures = &self.setup.scene.textures;
                     w.set_medium(self.setup.sample_media_reads(
                         &w.leaf,
                         &mut self.reg,
-                        |t, uvw, lod| reads.push((t, uvw, lod)),
+                        |t, lv, x, y, z| {
+                            let [nx, ny, _] = textures[t].levels[lv].dims;
+                            let addr = bases[t][lv] + ((z * ny + y) * nx + x) as u64;
+                            let line = cache.line_of(addr);
+                            if !found.contains(&line) {
+                                found.push(line);
+                            }
+                            taps += 1;
+                        },
                     ));
                 }
                 if !around {
-                    let taps = self.footprint();
                     let banks = self.bank_cycles();
                     if taps > 0 {
                         self.stats.textured += 1;

@@ -14,8 +14,9 @@
 //! spherical parameterisation's longitude, polar angle and radius come from the polar
 //! converter, a vectoring CORDIC run twice ([`spherical`]).
 //!
-//! The texel cache of the cycle model is fed by [`for_each_tap`] from the same coordinate
-//! and LOD words as the filter, so the lines it fetches are the texels the filter reads.
+//! The texel cache of the cycle model is fed by [`sample_taps`]: the filter hands over every
+//! texel it reads as it reads it, so the lines the cache fetches are the texels the filter
+//! reads, and the cycle model computes no tap a second time.
 
 use super::{counted, quant, Units};
 use glam::DVec3;
@@ -410,10 +411,14 @@ fn bilinear64<C: FilterCount>(
     uvw: [i128; 3],
     u: &Units,
     c: &mut C,
+    tap: &mut impl FnMut(usize, usize, usize, usize),
 ) -> [i64; 3] {
     let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
     let lw = &words.levels[level];
     let (taps, z, fr) = bilinear_taps(lw.dims, uvw, fb);
+    for (x, y) in taps {
+        tap(level, x, y, z);
+    }
     let tx = c.weight(u.ops.split_weight.apply(fr[0]));
     let ty = c.weight(u.ops.split_weight.apply(fr[1]));
     let t0 = texel64(lw, taps[0].0, taps[0].1, z, c);
@@ -434,12 +439,13 @@ fn filter64<C: FilterCount>(
     (l0, l1, frac): (usize, Option<usize>, i128),
     u: &Units,
     c: &mut C,
+    tap: &mut impl FnMut(usize, usize, usize, usize),
 ) -> [i128; 3] {
-    let a = bilinear64(l, words, l0, uvw, u, c);
+    let a = bilinear64(l, words, l0, uvw, u, c, tap);
     let r = match l1 {
         None => a,
         Some(l1) => {
-            let b = bilinear64(l, words, l1, uvw, u, c);
+            let b = bilinear64(l, words, l1, uvw, u, c, tap);
             let t = c.weight(u.ops.lod_weight.apply(frac));
             lerp64(l, a, b, t, c)
         }
@@ -487,9 +493,13 @@ fn bilinear<S: EventSink>(
     uvw: [i128; 3],
     u: &Units,
     sink: &mut S,
+    tap: &mut impl FnMut(usize, usize, usize, usize),
 ) -> [i128; 3] {
     let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
     let (taps, z, fr) = bilinear_taps(tex.levels[level].dims, uvw, fb);
+    for (x, y) in taps {
+        tap(level, x, y, z);
+    }
     let w = |f: i128, sink: &mut S| counted(&u.weight, u.ops.split_weight.apply(f), sink);
     let (tx, ty) = (w(fr[0], sink), w(fr[1], sink));
     let t = taps.map(|(x, y)| texel(words, level, x, y, z, u, sink));
@@ -526,36 +536,6 @@ fn levels(tex: &Texture, lod_raw: i128, u: &Units) -> (usize, Option<usize>, i12
     }
 }
 
-/// Every texel (level, x, y, z) the filter reads at coordinates `uvw` and level of detail
-/// `lod_raw`, in the order the filter reads them: what the texel cache is asked for.
-pub fn for_each_tap(
-    tex: &Texture,
-    uvw: [i128; 3],
-    lod_raw: i128,
-    u: &Units,
-    mut f: impl FnMut(usize, usize, usize, usize),
-) {
-    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
-    let (l0, l1, _) = levels(tex, lod_raw, u);
-    for lv in std::iter::once(l0).chain(l1) {
-        let dims = tex.levels[lv].dims;
-        if tex.filter == Filter::Nearest {
-            let [nx, ny, nz] = dims;
-            f(
-                lv,
-                index(uvw[0], nx, fb),
-                index(uvw[1], ny, fb),
-                index(uvw[2], nz, fb),
-            );
-        } else {
-            let (taps, z, _) = bilinear_taps(dims, uvw, fb);
-            for (x, y) in taps {
-                f(lv, x, y, z);
-            }
-        }
-    }
-}
-
 /// Filtered texel (texel format) at coordinates `uvw` (texcoord words) and level of detail
 /// `lod_raw` (lod word), with the texture's filter; `words` are `tex`'s texel words
 /// ([`texel_words`]).
@@ -567,32 +547,48 @@ pub fn sample<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
+    sample_taps(tex, words, uvw, lod_raw, u, sink, |_, _, _, _| {})
+}
+
+/// [`sample`], also handing every texel it reads to `tap` as (level, x, y, z), in the order
+/// the filter reads them (1 nearest, 4 bilinear, 8 trilinear): what the texel cache of the
+/// cycle model is asked for, so the lines it fetches are the texels the filter reads and no
+/// address is computed twice.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn sample_taps<S: EventSink>(
+    tex: &Texture,
+    words: &TexelWords,
+    uvw: [i128; 3],
+    lod_raw: i128,
+    u: &Units,
+    sink: &mut S,
+    mut tap: impl FnMut(usize, usize, usize, usize),
+) -> [i128; 3] {
     let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
     let (l0, l1, frac) = levels(tex, lod_raw, u);
     if tex.filter == Filter::Nearest {
         let [nx, ny, nz] = tex.levels[l0].dims;
-        return texel(
-            words,
-            l0,
+        let (x, y, z) = (
             index(uvw[0], nx, fb),
             index(uvw[1], ny, fb),
             index(uvw[2], nz, fb),
-            u,
-            sink,
         );
+        tap(l0, x, y, z);
+        return texel(words, l0, x, y, z, u, sink);
     }
     if let Some(lp) = &u.ops.lerp64 {
         let lv = (l0, l1, frac);
         if !S::TALLIES {
-            return filter64(lp, words, uvw, lv, u, &mut Direct { u, sink });
+            return filter64(lp, words, uvw, lv, u, &mut Direct { u, sink }, &mut tap);
         }
         let mut c = Tallies::default();
-        let r = filter64(lp, words, uvw, lv, u, &mut c);
+        let r = filter64(lp, words, uvw, lv, u, &mut c, &mut tap);
         sink.record_tally(u.weight.id, &c.weight, u.weight.fmt.overflow);
         sink.record_tally(u.texel.id, &c.texel, u.texel.fmt.overflow);
         return r;
     }
-    sample_wide(tex, words, uvw, (l0, l1, frac), u, sink)
+    sample_wide(tex, words, uvw, (l0, l1, frac), u, sink, &mut tap)
 }
 
 /// [`sample`]'s bilinear and trilinear filters on the prepared operations (any formats).
@@ -603,12 +599,13 @@ fn sample_wide<S: EventSink>(
     (l0, l1, frac): (usize, Option<usize>, i128),
     u: &Units,
     sink: &mut S,
+    tap: &mut impl FnMut(usize, usize, usize, usize),
 ) -> [i128; 3] {
-    let a = bilinear(tex, words, l0, uvw, u, sink);
+    let a = bilinear(tex, words, l0, uvw, u, sink, tap);
     let Some(l1) = l1 else {
         return a;
     };
-    let b = bilinear(tex, words, l1, uvw, u, sink);
+    let b = bilinear(tex, words, l1, uvw, u, sink, tap);
     let t = counted(&u.weight, u.ops.lod_weight.apply(frac), sink);
     lerp(a, b, t, u, sink)
 }
@@ -752,14 +749,14 @@ mod tests {
                     let want = tex.sample(p, tex.lod(extent, 0.0));
                     let len = quant(&u.depth, extent, &mut reg);
                     let (uvw, l) = address(tex, &ts, x, y, d, len, &u, &mut reg);
-                    let got = sample(tex, &words, uvw, l, &u, &mut reg);
+                    // The cache sees the texels the filter reads: as many as its taps.
+                    let mut n = 0;
+                    let got = sample_taps(tex, &words, uvw, l, &u, &mut reg, |_, _, _, _| n += 1);
+                    assert_eq!(got, sample(tex, &words, uvw, l, &u, &mut reg));
+                    assert!(n == 4 || n == 8, "{n} taps");
                     for c in 0..3 {
                         worst[k] = worst[k].max((u.texel.fmt.to_f64(got[c]) - want[c]).abs());
                     }
-                    // The cache sees the texels the filter reads: as many as its taps.
-                    let mut n = 0;
-                    for_each_tap(tex, uvw, l, &u, |_, _, _, _| n += 1);
-                    assert!(n == 4 || n == 8, "{n} taps");
                 }
             }
         }
@@ -770,6 +767,37 @@ mod tests {
             worst[1],
             worst[0]
         );
+    }
+
+    /// Every texel (level, x, y, z) the filter reads at coordinates `uvw` and level of detail
+    /// `lod_raw`, in the order the filter reads them, computed apart from the filter: what
+    /// [`sample_taps`] must report.
+    fn for_each_tap(
+        tex: &Texture,
+        uvw: [i128; 3],
+        lod_raw: i128,
+        u: &Units,
+        mut f: impl FnMut(usize, usize, usize, usize),
+    ) {
+        let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
+        let (l0, l1, _) = levels(tex, lod_raw, u);
+        for lv in std::iter::once(l0).chain(l1) {
+            let dims = tex.levels[lv].dims;
+            if tex.filter == Filter::Nearest {
+                let [nx, ny, nz] = dims;
+                f(
+                    lv,
+                    index(uvw[0], nx, fb),
+                    index(uvw[1], ny, fb),
+                    index(uvw[2], nz, fb),
+                );
+            } else {
+                let (taps, z, _) = bilinear_taps(dims, uvw, fb);
+                for (x, y) in taps {
+                    f(lv, x, y, z);
+                }
+            }
+        }
     }
 
     /// Every event of a run, in order.
@@ -783,9 +811,10 @@ mod tests {
     }
 
     /// The `i64` filter ([`Lerp64`]) gives the prepared operations' texels and the same events
-    /// in the same order, at every architecture, for both filters, on coordinates and LODs
+    /// in the same order, at every architecture, for every filter, on coordinates and LODs
     /// over the whole range (the wrap at the edges and the blend between two levels included),
-    /// and with texel and weight formats that saturate and round every way.
+    /// and with texel and weight formats that saturate and round every way; both report the
+    /// taps an address computation apart from the filter finds, in the same order.
     #[test]
     fn i64_filter_is_the_prepared_filter() {
         let s = scene();
@@ -807,7 +836,7 @@ mod tests {
             assert!(fast.ops.lerp64.is_some());
             let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
             slow.ops.lerp64 = None;
-            for filter in [Filter::Bilinear, Filter::Trilinear] {
+            for filter in [Filter::Nearest, Filter::Bilinear, Filter::Trilinear] {
                 let mut tex = s.textures[0].clone();
                 tex.filter = filter;
                 let words = texel_words(&tex, &fast);
@@ -823,10 +852,19 @@ mod tests {
                     let uvw = [c(1), c(2), c(3)];
                     let lod = (h(4) as i128).rem_euclid(max_lod + 1);
                     let (mut a, mut b) = (Events::default(), Events::default());
-                    let got = sample(&tex, &words, uvw, lod, &fast, &mut a);
-                    let want = sample(&tex, &words, uvw, lod, &slow, &mut b);
+                    let (mut ta, mut tb, mut tr) = (Vec::new(), Vec::new(), Vec::new());
+                    let got = sample_taps(&tex, &words, uvw, lod, &fast, &mut a, |l, x, y, z| {
+                        ta.push((l, x, y, z))
+                    });
+                    let want = sample_taps(&tex, &words, uvw, lod, &slow, &mut b, |l, x, y, z| {
+                        tb.push((l, x, y, z))
+                    });
                     assert_eq!(got, want, "{uvw:?} {lod}");
                     assert_eq!(a.0, b.0, "{uvw:?} {lod}");
+                    // Both filters report the texels they read, in their order.
+                    for_each_tap(&tex, uvw, lod, &fast, |l, x, y, z| tr.push((l, x, y, z)));
+                    assert_eq!(ta, tr, "{uvw:?} {lod}");
+                    assert_eq!(tb, tr, "{uvw:?} {lod}");
                     // A registry takes the tallies of the 64-bit filter.
                     assert_eq!(sample(&tex, &words, uvw, lod, &fast, &mut ra), want);
                     sample(&tex, &words, uvw, lod, &slow, &mut rb);
@@ -836,7 +874,7 @@ mod tests {
             assert_eq!(ra, rb);
             assert!(ra.counters(fast.texel.id).unwrap().ops > 0);
         }
-        assert_eq!(cases, 6 * 2 * 3000);
+        assert_eq!(cases, 6 * 3 * 3000);
     }
 
     /// Largest rounding error of a rounding into `f`, in value units.
