@@ -13,6 +13,11 @@
 //! fail only for operands beyond their declared formats, which then take the exact path.
 //! A site whose formats cannot use the 64-bit path (a 64-bit unsigned result, a shift of 63
 //! bits or more) is prepared as exact and never tries it.
+//!
+//! The rounding of a right shift (or none) is resolved at setup too: the mode becomes a
+//! bias and an odd-bit mask, so one add decides the round-up and one unsigned compare the
+//! range, with no branch on the mode (`tests/fast_path.rs` checks it against the general
+//! form, `Requant::apply64_general`, as well as against the exact path).
 
 use crate::arith::{self, Status};
 use crate::format::{Overflow, QFormat, Rounding};
@@ -39,6 +44,17 @@ pub struct Requant {
     shift: Shift,
     min: i64,
     max: i64,
+    /// `max − min`: a word q is in range when `q − min` (wrapping, unsigned) is at most this.
+    span: u64,
+    /// The rounding of a right shift by `rs` bits (0 for [`Shift::Same`]), resolved from the
+    /// mode once: `q = (v >> rs) + ((rem + bias + ((v >> rs) & odd)) >> rs)` with
+    /// `rem = v & low`, `low = 2^rs − 1`, and `bias`, `odd` = 0, 0 (truncate),
+    /// 2^(rs−1), 0 (half up), 2^(rs−1) − 1, 1 (half even): one add decides the round-up
+    /// (rem + bias + odd < 2^(rs+1), so it never overflows), no branch on the mode.
+    rs: u32,
+    low: u64,
+    bias: u64,
+    odd: u64,
     /// 64 − total bits: the sign-extension shift of a signed wrap.
     wrap: u32,
     rounding: Rounding,
@@ -68,12 +84,28 @@ impl Requant {
         } else {
             Shift::Right((-d) as u32)
         };
+        let rs = match shift {
+            Shift::Right(n) => n,
+            _ => 0,
+        };
+        let half = if rs > 0 { 1u64 << (rs - 1) } else { 0 };
+        let (bias, odd) = match out.rounding {
+            _ if rs == 0 => (0, 0),
+            Rounding::Truncate => (0, 0),
+            Rounding::HalfUp => (half, 0),
+            Rounding::HalfEven => (half - 1, 1),
+        };
         Requant {
             out: *out,
             frac,
             shift,
             min,
             max,
+            span: max.wrapping_sub(min) as u64,
+            rs,
+            low: (1u64 << rs) - 1,
+            bias,
+            odd,
             wrap: 64 - t,
             rounding: out.rounding,
             overflow: out.overflow,
@@ -108,7 +140,7 @@ impl Requant {
     /// The range check and overflow mode on a rounded 64-bit value.
     #[inline(always)]
     fn finish(&self, q: i64, inexact: bool) -> (i128, Status) {
-        if q >= self.min && q <= self.max {
+        if q.wrapping_sub(self.min) as u64 <= self.span {
             return (
                 q as i128,
                 Status {
@@ -146,7 +178,61 @@ impl Requant {
     #[inline(always)]
     pub(crate) fn apply64(&self, v: i64) -> Option<(i128, Status)> {
         match self.shift {
-            Shift::Same => Some(self.finish(v, false)),
+            Shift::Same | Shift::Right(_) => {
+                let (q, rem) = self.round_right(v);
+                Some(self.finish(q, rem != 0))
+            }
+            Shift::Left(n) => {
+                if v.unsigned_abs().leading_zeros() <= n {
+                    None
+                } else {
+                    Some(self.finish(v << n, false))
+                }
+            }
+            Shift::Exact => None,
+        }
+    }
+
+    /// The right shift by `rs` (0 on the same binary point) rounded per the result's mode,
+    /// with the bits it dropped: the mode resolved at setup (`bias`, `odd`), no branch.
+    #[inline(always)]
+    fn round_right(&self, v: i64) -> (i64, u64) {
+        let n = self.rs;
+        let q = v >> n;
+        let rem = (v as u64) & self.low;
+        let up = (rem + self.bias + (q as u64 & self.odd)) >> n;
+        (q + up as i64, rem)
+    }
+
+    /// The general form of the 64-bit rounding (the mode chosen per call, the range by two
+    /// compares): what [`Requant::apply64`] computed before its rounding was resolved at
+    /// setup, kept as the reference its proptest compares against.
+    #[doc(hidden)]
+    pub fn apply64_general(&self, v: i64) -> Option<(i128, Status)> {
+        let fin = |q: i64, inexact: bool| {
+            if q >= self.min && q <= self.max {
+                return (q as i128, Status { overflow: false, inexact });
+            }
+            let r = match self.overflow {
+                Overflow::Saturate => {
+                    if q < 0 {
+                        self.min
+                    } else {
+                        self.max
+                    }
+                }
+                Overflow::Wrap => {
+                    if self.out.signed {
+                        (q << self.wrap) >> self.wrap
+                    } else {
+                        q & self.max
+                    }
+                }
+            };
+            (r as i128, Status { overflow: true, inexact })
+        };
+        match self.shift {
+            Shift::Same => Some(fin(v, false)),
             Shift::Right(n) => {
                 let q = v >> n;
                 let rem = (v as u64) & ((1u64 << n) - 1);
@@ -157,13 +243,13 @@ impl Requant {
                         Rounding::HalfUp => rem >= half,
                         Rounding::HalfEven => rem > half || (rem == half && q & 1 == 1),
                     };
-                Some(self.finish(q + up as i64, rem != 0))
+                Some(fin(q + up as i64, rem != 0))
             }
             Shift::Left(n) => {
                 if v.unsigned_abs().leading_zeros() <= n {
                     None
                 } else {
-                    Some(self.finish(v << n, false))
+                    Some(fin(v << n, false))
                 }
             }
             Shift::Exact => None,
@@ -198,7 +284,7 @@ impl Requant {
         }
     }
 
-    /// [`Requant::apply_words`] for a right shift by `n`, the rounding mode chosen once.
+    /// [`Requant::apply_words`] for a right shift by `n` (the mode resolved at setup).
     #[inline(always)]
     fn right_rounding<const N: usize>(
         &self,
@@ -206,35 +292,13 @@ impl Requant {
         out: &mut [i64; N],
         n: u32,
     ) -> Option<u32> {
-        match self.rounding {
-            Rounding::Truncate => self.right_words(v, out, n, |_, _, _| false),
-            Rounding::HalfUp => self.right_words(v, out, n, |rem, half, _| rem >= half),
-            // rem > half, or rem = half with q odd: one compare (rem < 2^n, so
-            // rem + 1 > half exactly when rem ≥ half).
-            Rounding::HalfEven => {
-                self.right_words(v, out, n, |rem, half, q| rem + (q as u64 & 1) > half)
-            }
-        }
-    }
-
-    /// [`Requant::apply_words`] for a right shift by `n`, with the rounding's round-up test.
-    #[inline(always)]
-    fn right_words<const N: usize>(
-        &self,
-        v: &[i64; N],
-        out: &mut [i64; N],
-        n: u32,
-        up: impl Fn(u64, u64, i64) -> bool,
-    ) -> Option<u32> {
-        let low = (1u64 << n) - 1;
-        let half = 1u64 << (n - 1);
         let mut mask = 0;
         let mut outside = false;
         for i in 0..N {
             let q = v[i] >> n;
-            let rem = (v[i] as u64) & low;
-            let r = q + up(rem, half, q) as i64;
-            outside |= r < self.min || r > self.max;
+            let rem = (v[i] as u64) & self.low;
+            let r = q + ((rem + self.bias + (q as u64 & self.odd)) >> n) as i64;
+            outside |= r.wrapping_sub(self.min) as u64 > self.span;
             mask |= ((rem != 0) as u32) << i;
             out[i] = r;
         }

@@ -399,3 +399,40 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 4096, ..ProptestConfig::default() })]
+
+    /// The prepared requantisation's 64-bit rounding, its mode and shift resolved at setup
+    /// (one add decides the round-up, one compare the range), returns what the general form
+    /// (the mode matched per call, two compares) returns, word and status, whenever that
+    /// takes the 64-bit path: every rounding and overflow mode, shifts right, left and none,
+    /// values half-way, just below and above, at and beyond the range's edges, both signs.
+    #[test]
+    fn resolved_rounding_is_the_general_rounding(
+        t in 1u8..=64, signed in any::<bool>(), r in rounding(), o in overflow(),
+        frac in -20i8..=40, shift in prop_oneof![0i32..=3, -3i32..=70, Just(62), Just(63)],
+        sel in any::<u8>(), raw in any::<i64>(), d in -1i64..=1,
+    ) {
+        let out = QFormat::new(t, frac, signed, r, o).unwrap();
+        let fine = QFormat::signed(64, (frac as i32 + shift) as i8);
+        let op = prep::Requant::requantise(&fine, &out);
+        let n = shift.clamp(0, 62) as u32;
+        let edge = |x: i128| (x << n).clamp(i64::MIN as i128, i64::MAX as i128) as i64;
+        let v = match sel % 8 {
+            0 => edge(out.max_raw()),
+            1 => edge(out.min_raw()),
+            2 => edge(out.max_raw() + 1),
+            3 => edge(out.min_raw() - 1),
+            4 if n > 0 => ((raw >> n) << n) + (1i64 << (n - 1)),
+            5 => raw >> (sel as u32 % 64),
+            6 => [i64::MIN, i64::MAX, 0][sel as usize / 8 % 3],
+            _ => raw,
+        }
+        .saturating_add(d);
+        if let Some(want) = op.apply64_general(v) {
+            prop_assert_eq!(op.apply_i64(v), want);
+        }
+        prop_assert_eq!(op.apply_i64(v), arith::exact::requantise(v as i128, &fine, &out));
+    }
+}
