@@ -467,6 +467,22 @@ fn split(c: i128, n: usize, fb: u32) -> (i128, i128) {
     (cell, v - (cell << fb))
 }
 
+/// Cell `v` on an axis of `n` texels, repeated (v mod n): without a division for the cells a
+/// coordinate in [0, 1) gives (−1 ..= n), through the remainder otherwise.
+#[inline(always)]
+fn wrap_cell(v: i128, n: usize) -> usize {
+    let n = n as i128;
+    if (0..n).contains(&v) {
+        v as usize
+    } else if v == -1 {
+        (n - 1) as usize
+    } else if v == n {
+        0
+    } else {
+        v.rem_euclid(n) as usize
+    }
+}
+
 /// The four (x, y) texels and the layer z of a bilinear read, and the two fractions.
 fn bilinear_taps(
     dims: [usize; 3],
@@ -476,7 +492,7 @@ fn bilinear_taps(
     let [nx, ny, nz] = dims;
     let (x0, fx) = split(uvw[0], nx, fb);
     let (y0, fy) = split(uvw[1], ny, fb);
-    let wrap = |v: i128, n: usize| v.rem_euclid(n as i128) as usize;
+    let wrap = |v: i128, n: usize| wrap_cell(v, n);
     let (xa, xb) = (wrap(x0, nx), wrap(x0 + 1, nx));
     let (ya, yb) = (wrap(y0, ny), wrap(y0 + 1, ny));
     (
@@ -584,8 +600,11 @@ pub fn sample_taps<S: EventSink>(
         }
         let mut c = Tallies::default();
         let r = filter64(lp, words, uvw, lv, u, &mut c, &mut tap);
-        sink.record_tally(u.weight.id, &c.weight, u.weight.fmt.overflow);
-        sink.record_tally(u.texel.id, &c.texel, u.texel.fmt.overflow);
+        // Copies handed over: the tallies themselves never leave this function, so they
+        // stay in registers while the filter runs.
+        let (weight, texel) = (c.weight, c.texel);
+        sink.record_tally(u.weight.id, &weight, u.weight.fmt.overflow);
+        sink.record_tally(u.texel.id, &texel, u.texel.fmt.overflow);
         return r;
     }
     sample_wide(tex, words, uvw, (l0, l1, frac), u, sink, &mut tap)
@@ -796,6 +815,19 @@ mod tests {
                 for (x, y) in taps {
                     f(lv, x, y, z);
                 }
+            }
+        }
+    }
+
+    /// The repeated cell without a division is the remainder, on and around every axis.
+    #[test]
+    fn wrapped_cells_are_the_remainder() {
+        for n in [1usize, 2, 3, 7, 64] {
+            for v in -3 * n as i128 - 2..=3 * n as i128 + 2 {
+                assert_eq!(wrap_cell(v, n), v.rem_euclid(n as i128) as usize, "{v} {n}");
+            }
+            for v in [i128::MIN, i128::MAX, -(1 << 70), 1 << 70] {
+                assert_eq!(wrap_cell(v, n), v.rem_euclid(n as i128) as usize, "{v} {n}");
             }
         }
     }
