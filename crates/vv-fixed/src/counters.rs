@@ -175,6 +175,16 @@ impl Tally {
         self.range.record_abs(raw.unsigned_abs());
     }
 
+    /// Adds one result word of any format (at most 64 bits, as [`DpRange::record`] takes it)
+    /// and its status.
+    #[inline(always)]
+    pub fn add_word(&mut self, raw: i128, st: Status) {
+        self.ops += 1;
+        self.overflows += st.overflow as u64;
+        self.inexact += st.inexact as u64;
+        self.range.record(raw);
+    }
+
     /// The counters these results add on a datapath whose overflow mode is `mode`.
     pub fn counters(&self, mode: Overflow) -> DpCounters {
         let (saturations, wraps) = match mode {

@@ -913,15 +913,17 @@ impl<'a> Setup<'a> {
         sink: &mut S,
     ) -> (i128, i128) {
         let bits = self.arch.algorithm.depth_bits;
-        let d0 = acc::eye_depth(&self.map, z2a, bits, &self.u, sink);
-        let d1 = acc::eye_depth(&self.map, z2b, bits, &self.u, sink);
-        let len = acc::segment_length(d0, d1, self.inv_cos[pixel], &self.u, sink);
-        let f = self.u.depth.fmt;
-        let mid = crate::datapath::counted(
-            &self.u.depth,
+        // The segment's thirteen depth words, counted together (`datapath::Batch`).
+        let (u, mut n) = (&self.u, crate::datapath::Batch::new(&self.u.depth));
+        let d0 = acc::eye_depth_in(&self.map, z2a, bits, u, &mut n, sink);
+        let d1 = acc::eye_depth_in(&self.map, z2b, bits, u, &mut n, sink);
+        let len = acc::segment_length_in(d0, d1, self.inv_cos[pixel], u, &mut n, sink);
+        let f = u.depth.fmt;
+        let mid = n.count(
             crate::datapath::scaled(d0 + d1, f.frac_bits as i32 + 1, &f),
             sink,
         );
+        n.done(sink);
         (mid, len)
     }
 

@@ -12,7 +12,7 @@
 //! d(sz) = (M_tt·sz − M_zt)/(M_zz − M_tz·sz) by the denominator's largest magnitude changes
 //! no depth and puts the reciprocal's input in (0, 1].
 
-use super::{counted, quant, Units};
+use super::{counted, quant, Batch, Units};
 use vv_fixed::lut::FunctionUnit;
 use vv_fixed::{arith, EventSink, QFormat};
 use vv_scene::Camera;
@@ -57,8 +57,25 @@ pub fn eye_depth<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> i128 {
-    let d = &u.depth;
-    let f = d.fmt;
+    let mut n = Batch::new(&u.depth);
+    let d = eye_depth_in(map, z2, depth_bits, u, &mut n, sink);
+    n.done(sink);
+    d
+}
+
+/// [`eye_depth`], its depth words counted in the batch `n` (of the depth datapath), so that
+/// a segment's depth words are counted together (`super::Batch`; inlined, so that the
+/// batch stays in registers).
+#[inline(always)]
+pub(crate) fn eye_depth_in<S: EventSink>(
+    map: &DepthMap,
+    z2: u64,
+    depth_bits: u32,
+    u: &Units,
+    n: &mut Batch,
+    sink: &mut S,
+) -> i128 {
+    let f = u.depth.fmt;
     let sz = z2 as i128;
     let o = &u.ops;
     // The multiplier prepared for this depth resolution; any other takes the general path.
@@ -66,21 +83,37 @@ pub fn eye_depth<S: EventSink>(
         Some(p) => p.apply(m, sz),
         None => arith::mul(m, &f, sz, &super::depth_sz_format(depth_bits), &f),
     };
-    let a = counted(d, mul(map.tt), sink);
-    let num = counted(d, o.depth_sub.sub(a, map.zt), sink);
-    let b = counted(d, mul(map.tz), sink);
-    let den = counted(d, o.depth_sub.sub(map.zz, b), sink);
+    let a = n.count(mul(map.tt), sink);
+    let num = n.count(o.depth_sub.sub(a, map.zt), sink);
+    let b = n.count(mul(map.tz), sink);
+    let den = n.count(o.depth_sub.sub(map.zz, b), sink);
     let (r, st) = u.recip_unit.eval_raw(den);
     u.recip.count(r, st, sink);
     sink.lut(u.recip.id, den, r);
-    counted(d, o.depth_recip.apply(num, r), sink)
+    n.count(o.depth_recip.apply(num, r), sink)
 }
 
 /// World length of a segment between eye depths `d0` and `d1` along a ray with 1/cos `ic`.
 pub fn segment_length<S: EventSink>(d0: i128, d1: i128, ic: i128, u: &Units, sink: &mut S) -> i128 {
-    let dd = counted(&u.depth, u.ops.depth_sub.sub(d1, d0), sink);
+    let mut n = Batch::new(&u.depth);
+    let l = segment_length_in(d0, d1, ic, u, &mut n, sink);
+    n.done(sink);
+    l
+}
+
+/// [`segment_length`], its depth words counted in the batch `n` (of the depth datapath).
+#[inline(always)]
+pub(crate) fn segment_length_in<S: EventSink>(
+    d0: i128,
+    d1: i128,
+    ic: i128,
+    u: &Units,
+    n: &mut Batch,
+    sink: &mut S,
+) -> i128 {
+    let dd = n.count(u.ops.depth_sub.sub(d1, d0), sink);
     let dd = dd.max(0);
-    counted(&u.depth, u.ops.depth_mul.apply(dd, ic), sink)
+    n.count(u.ops.depth_mul.apply(dd, ic), sink)
 }
 
 /// σ₂ = σ / ln 2 (sigma word) of an extinction σ per world unit (extinction word): a

@@ -16,7 +16,9 @@ use crate::arch::DatapathConfig;
 use vv_fixed::cordic::Cordic;
 use vv_fixed::lut::{Exp2, Log2, Reciprocal, Rsqrt};
 use vv_fixed::prep::{Add, Mul, Requant};
-use vv_fixed::{arith, Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status};
+use vv_fixed::{
+    arith, Datapath, DatapathRegistry, EventSink, FxError, Overflow, QFormat, Status, Tally,
+};
 
 /// The registered datapaths and function units of one pipeline, built from its config.
 #[derive(Debug, Clone)]
@@ -329,9 +331,108 @@ pub(crate) fn quant<S: EventSink>(dp: &Datapath, x: f64, sink: &mut S) -> i128 {
     }
 }
 
+/// Several results of one datapath in one datapath function, counted together: for a sink
+/// that keeps only counts and ranges (`EventSink::TALLIES`) they are summed in a
+/// `vv_fixed::Tally` (in registers) and handed over once by [`Batch::done`]
+/// (`EventSink::record_tally`: the same counts and range as recording each); any other sink
+/// gets every result one by one, as it comes, in order. A batch must end in `done`.
+#[derive(Clone, Copy)]
+pub(crate) struct Batch {
+    dp: Datapath,
+    t: Tally,
+}
+
+impl Batch {
+    #[inline(always)]
+    pub(crate) fn new(dp: &Datapath) -> Batch {
+        Batch {
+            dp: *dp,
+            t: Tally::default(),
+        }
+    }
+
+    /// Counts one result (word and status) of this batch's datapath; returns the word.
+    #[inline(always)]
+    pub(crate) fn count<S: EventSink>(&mut self, r: (i128, Status), sink: &mut S) -> i128 {
+        if S::TALLIES {
+            self.t.add_word(r.0, r.1);
+        } else {
+            self.dp.count(r.0, r.1, sink);
+        }
+        r.0
+    }
+
+    /// Hands the summed results to the sink (nothing left to do for a sink that got each).
+    #[inline(always)]
+    pub(crate) fn done<S: EventSink>(self, sink: &mut S) {
+        if S::TALLIES {
+            let t = self.t;
+            sink.record_tally(self.dp.id, &t, self.dp.fmt.overflow);
+        }
+    }
+}
+
 /// Runs a raw-level vv-fixed operation and counts its status on `dp`.
 #[inline]
 pub(crate) fn counted<S: EventSink>(dp: &Datapath, r: (i128, Status), sink: &mut S) -> i128 {
     dp.count(r.0, r.1, sink);
     r.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vv_fixed::{DpId, Rounding};
+
+    /// Every event, in order (a sink that wants each one: not `TALLIES`).
+    #[derive(Default)]
+    struct Events(Vec<(u32, i128, Status)>);
+
+    impl EventSink for Events {
+        fn record(&mut self, dp: DpId, raw: i128, st: Status, _: Overflow) {
+            self.0.push((dp.0, raw, st));
+        }
+    }
+
+    /// A batch leaves a registry (and a pair of counting sinks) as counting each result does,
+    /// in both overflow modes, for signed words and unsigned 64-bit ones beyond `i64`; a sink
+    /// that wants every event gets each result, in order, as it comes.
+    #[test]
+    fn a_batch_counts_as_its_results_one_by_one() {
+        for f in [
+            QFormat::signed(16, 8),
+            QFormat::signed(16, 8).with_overflow(Overflow::Wrap),
+            QFormat::unsigned(64, 10).with_rounding(Rounding::Truncate),
+        ] {
+            let mut reg = DatapathRegistry::new();
+            reg.register("other", f).unwrap();
+            let dp = reg.register("x", f).unwrap();
+            let words: Vec<(i128, Status)> = [
+                (300i128, false, true),
+                (if f.signed { -7 } else { u64::MAX as i128 }, true, false),
+                (0, false, false),
+                (if f.signed { -1000 } else { 1 << 63 }, true, true),
+                (2, false, true),
+            ]
+            .iter()
+            .map(|&(r, overflow, inexact)| (r, Status { overflow, inexact }))
+            .collect();
+            let (mut one, mut all) = (reg.clone(), (reg.clone(), vv_fixed::DpCounters::default()));
+            let mut events = Events::default();
+            let (mut b, mut e) = (Batch::new(&dp), Batch::new(&dp));
+            for &w in &words {
+                dp.count(w.0, w.1, &mut one);
+                assert_eq!(b.count(w, &mut all), w.0);
+                e.count(w, &mut events);
+                // Nothing reaches a counting sink before `done`; every event reaches the other.
+                assert_eq!(all.0.counters(dp.id).unwrap().ops, 0);
+            }
+            b.done(&mut all);
+            e.done(&mut events);
+            assert_eq!(all.0, one);
+            assert_eq!(&all.1, one.counters(dp.id).unwrap());
+            let want: Vec<_> = words.iter().map(|&(r, st)| (dp.id.0, r, st)).collect();
+            assert_eq!(events.0, want);
+        }
+    }
 }

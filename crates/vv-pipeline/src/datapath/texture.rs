@@ -18,7 +18,7 @@
 //! texel it reads as it reads it, so the lines the cache fetches are the texels the filter
 //! reads, and the cycle model computes no tap a second time.
 
-use super::{counted, quant, Units};
+use super::{counted, quant, Batch, Units};
 use glam::DVec3;
 use vv_fixed::cordic::Register;
 use vv_fixed::lut::FunctionUnit;
@@ -85,15 +85,18 @@ pub fn position<S: EventSink>(
     let o = &u.ops;
     // Pixel centres x + ½ are exact with one fraction bit (`Ops::pos_half`).
     let (sx, sy) = (2 * x as i128 + 1, 2 * y as i128 + 1);
+    // Eighteen texpos words, counted together (`super::Batch`).
+    let mut n = Batch::new(&u.texpos);
     let mut t = [0; 3];
     for k in 0..3 {
-        let a = counted(&u.texpos, o.pos_half.apply(sx, ts.rx[k]), sink);
-        let b = counted(&u.texpos, o.pos_half.apply(sy, ts.ry[k]), sink);
-        let r = counted(&u.texpos, o.pos_add.apply(ts.r0[k], a), sink);
-        let r = counted(&u.texpos, o.pos_add.apply(r, b), sink);
-        let dr = counted(&u.texpos, o.pos_depth.apply(d, r), sink);
-        t[k] = counted(&u.texpos, o.pos_add.apply(ts.eye[k], dr), sink);
+        let a = n.count(o.pos_half.apply(sx, ts.rx[k]), sink);
+        let b = n.count(o.pos_half.apply(sy, ts.ry[k]), sink);
+        let r = n.count(o.pos_add.apply(ts.r0[k], a), sink);
+        let r = n.count(o.pos_add.apply(r, b), sink);
+        let dr = n.count(o.pos_depth.apply(d, r), sink);
+        t[k] = n.count(o.pos_add.apply(ts.eye[k], dr), sink);
     }
+    n.done(sink);
     t
 }
 
