@@ -175,6 +175,16 @@ impl Tally {
         self.range.record_abs(raw.unsigned_abs());
     }
 
+    /// Adds several result words (as [`Tally::add`] takes them) at once: word i overflowed
+    /// when bit i of `overflow` is set, was inexact when bit i of `inexact` is.
+    #[inline(always)]
+    pub fn add_words(&mut self, raws: &[i64], overflow: u32, inexact: u32) {
+        self.ops += raws.len() as u64;
+        self.overflows += overflow.count_ones() as u64;
+        self.inexact += inexact.count_ones() as u64;
+        self.range.record_words(raws);
+    }
+
     /// Adds one result word of any format (at most 64 bits, as [`DpRange::record`] takes it)
     /// and its status.
     #[inline(always)]
@@ -716,11 +726,18 @@ mod tests {
                 (-1000, true, true),
                 (2, false, true),
             ];
-            for (raw, overflow, inexact) in words {
+            let mut w = Tally::default();
+            let (mut ov, mut ix) = (0, 0);
+            for (i, (raw, overflow, inexact)) in words.into_iter().enumerate() {
                 let st = Status { overflow, inexact };
                 one.record(dp.id, raw as i128, st, mode);
                 t.add(raw, st);
+                ov |= (overflow as u32) << i;
+                ix |= (inexact as u32) << i;
             }
+            // The same words at once.
+            w.add_words(&words.map(|(r, _, _)| r), ov, ix);
+            assert_eq!(w, t);
             const { assert!(<(DatapathRegistry, DpCounters) as EventSink>::TALLIES) };
             all.record_tally(dp.id, &t, mode);
             assert_eq!(all.0, one);

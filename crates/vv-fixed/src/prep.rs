@@ -211,7 +211,13 @@ impl Requant {
     pub fn apply64_general(&self, v: i64) -> Option<(i128, Status)> {
         let fin = |q: i64, inexact: bool| {
             if q >= self.min && q <= self.max {
-                return (q as i128, Status { overflow: false, inexact });
+                return (
+                    q as i128,
+                    Status {
+                        overflow: false,
+                        inexact,
+                    },
+                );
             }
             let r = match self.overflow {
                 Overflow::Saturate => {
@@ -229,7 +235,13 @@ impl Requant {
                     }
                 }
             };
-            (r as i128, Status { overflow: true, inexact })
+            (
+                r as i128,
+                Status {
+                    overflow: true,
+                    inexact,
+                },
+            )
         };
         match self.shift {
             Shift::Same => Some(fin(v, false)),

@@ -338,6 +338,19 @@ impl Lerp64 {
 trait FilterCount {
     fn texel(&mut self, r: (i128, Status)) -> i64;
     fn weight(&mut self, r: (i128, Status)) -> i64;
+
+    /// The three words of a texel read from the texture memory, with their stored status.
+    #[inline(always)]
+    fn texel_word(&mut self, t: &TexelWord) {
+        for (k, &w) in t.w.iter().enumerate() {
+            let st = t.st >> (2 * k);
+            let status = Status {
+                overflow: st & 1 != 0,
+                inexact: st & 2 != 0,
+            };
+            self.texel((w as i128, status));
+        }
+    }
 }
 
 struct Direct<'a, S> {
@@ -375,6 +388,14 @@ impl FilterCount for Tallies {
         self.weight.add(r.0 as i64, r.1);
         r.0 as i64
     }
+
+    /// The three words at once: their overflow flags are the even status bits, the inexact
+    /// ones the odd bits.
+    #[inline(always)]
+    fn texel_word(&mut self, t: &TexelWord) {
+        let st = t.st as u32;
+        self.texel.add_words(&t.w, st & 0b01_0101, st & 0b10_1010);
+    }
 }
 
 /// [`lerp`] on `i64` words.
@@ -394,14 +415,7 @@ fn lerp64<C: FilterCount>(l: &Lerp64, a: [i64; 3], b: [i64; 3], t: i64, c: &mut 
 #[inline(always)]
 fn texel64<C: FilterCount>(l: &LevelWords, x: usize, y: usize, z: usize, c: &mut C) -> [i64; 3] {
     let t = l.texels[(z * l.dims[1] + y) * l.dims[0] + x];
-    for (k, &w) in t.w.iter().enumerate() {
-        let st = t.st >> (2 * k);
-        let status = Status {
-            overflow: st & 1 != 0,
-            inexact: st & 2 != 0,
-        };
-        c.texel((w as i128, status));
-    }
+    c.texel_word(&t);
     t.w
 }
 
