@@ -913,15 +913,17 @@ impl<'a> Setup<'a> {
         sink: &mut S,
     ) -> (i128, i128) {
         let bits = self.arch.algorithm.depth_bits;
-        let d0 = acc::eye_depth(&self.map, z2a, bits, &self.u, sink);
-        let d1 = acc::eye_depth(&self.map, z2b, bits, &self.u, sink);
-        let len = acc::segment_length(d0, d1, self.inv_cos[pixel], &self.u, sink);
-        let f = self.u.depth.fmt;
-        let mid = crate::datapath::counted(
-            &self.u.depth,
+        // The segment's thirteen depth words, counted together (`datapath::Batch`).
+        let (u, mut n) = (&self.u, crate::datapath::Batch::new(&self.u.depth));
+        let d0 = acc::eye_depth_in(&self.map, z2a, bits, u, &mut n, sink);
+        let d1 = acc::eye_depth_in(&self.map, z2b, bits, u, &mut n, sink);
+        let len = acc::segment_length_in(d0, d1, self.inv_cos[pixel], u, &mut n, sink);
+        let f = u.depth.fmt;
+        let mid = n.count(
             crate::datapath::scaled(d0 + d1, f.frac_bits as i32 + 1, &f),
             sink,
         );
+        n.done(sink);
         (mid, len)
     }
 
@@ -929,17 +931,18 @@ impl<'a> Setup<'a> {
     /// texture read once at the LOD of that length, and their density-weighted mix. None
     /// when the media have no density there.
     pub fn sample_media<S: EventSink>(&self, leaf: &Leaf, sink: &mut S) -> Option<Medium> {
-        self.sample_media_reads(leaf, sink, |_, _, _| {})
+        self.sample_media_reads(leaf, sink, |_, _, _, _, _| {})
     }
 
-    /// [`Setup::sample_media`], also handing each texture read's texture and address words
-    /// (coordinates, LOD) to `f` as the filter uses them: the texture unit takes its texel cache's addresses from here instead of
-    /// computing them a second time.
+    /// [`Setup::sample_media`], also handing every texel the filters read to `f` as
+    /// (texture, level, x, y, z), in the order they read them (`texture::sample_taps`): the
+    /// texture unit takes its texel cache's addresses from here instead of computing them a
+    /// second time.
     pub fn sample_media_reads<S: EventSink>(
         &self,
         leaf: &Leaf,
         sink: &mut S,
-        mut f: impl FnMut(usize, [i128; 3], i128),
+        mut f: impl FnMut(usize, usize, usize, usize, usize),
     ) -> Option<Medium> {
         let Leaf::Segment {
             pixel,
@@ -961,8 +964,10 @@ impl<'a> Setup<'a> {
             let texel = mc.texture.map(|t| {
                 let tex = &self.scene.textures[t];
                 let (uvw, lod) = texture::address(tex, &self.tex[t], x, y, mid, len, &self.u, sink);
-                f(t, uvw, lod);
-                texture::sample(tex, &self.texels[t], uvw, lod, &self.u, sink)
+                let words = &self.texels[t];
+                texture::sample_taps(tex, words, uvw, lod, &self.u, sink, |l, x, y, z| {
+                    f(t, l, x, y, z)
+                })
             });
             let (s, c) = texture::medium(mc, texel, &self.u, sink);
             texture::mix_add(&mut mix, s, c, &self.u, sink);
