@@ -30,11 +30,16 @@ use vv_ref::LocalQuadric;
 
 /// A local quadric q(u) = uᵀAu + b·u + c in the coefficient format, scaled by 2^exp.
 /// `a` holds xx, yy, zz, xy, xz, yz as raw words.
+///
+/// The words are `i64`: a coefficient word has at most 64 bits (`vv_fixed` formats; the arch
+/// validation allows at most 48), so every raw word fits. Whether the child update's exact
+/// intermediates fit too is decided once at setup (`Ops::child64`, at most 57 bits beside the
+/// sign); wider words take the update on i128 intermediates ([`child`]), with the same words.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FxQuadric {
-    pub a: [i128; 6],
-    pub b: [i128; 3],
-    pub c: i128,
+    pub a: [i64; 6],
+    pub b: [i64; 3],
+    pub c: i64,
     /// The true quadric is `value · 2^(−exp)`.
     pub exp: i32,
     /// Bound on |q_fixed − 2^exp·q_true| over the node, in coefficient ulps.
@@ -68,14 +73,15 @@ fn bitlen(v: i128) -> u32 {
 }
 
 impl FxQuadric {
-    fn coefs(&self) -> [i128; 10] {
+    fn coefs(&self) -> [i64; 10] {
         let a = &self.a;
         [
             a[0], a[1], a[2], a[3], a[4], a[5], self.b[0], self.b[1], self.b[2], self.c,
         ]
     }
 
-    fn from_coefs(v: [i128; 10], exp: i32, err: u64) -> FxQuadric {
+    #[inline(always)]
+    fn from_coefs(v: [i64; 10], exp: i32, err: u64) -> FxQuadric {
         FxQuadric {
             a: [v[0], v[1], v[2], v[3], v[4], v[5]],
             b: [v[6], v[7], v[8]],
@@ -113,19 +119,21 @@ pub fn quantise<S: EventSink>(l: &LocalQuadric, u: &Units, sink: &mut S) -> FxQu
         0
     };
     let scale = 2f64.powi(exp);
-    let mut raw = [0i128; 10];
+    let mut raw = [0i64; 10];
     let mut err = 0u64;
     for k in 0..10 {
+        // A coefficient word (at most 64 bits) fits an i64.
         let r = super::quant(&u.coeff, v[k] * scale, sink);
         if (r as f64) * fmt.resolution() != v[k] * scale {
             err += WEIGHT[k];
         }
-        raw[k] = r;
+        raw[k] = r as i64;
     }
     FxQuadric::from_coefs(raw, exp, err)
 }
 
 /// Bit position the renormalised largest coefficient's length is brought to.
+#[inline(always)]
 fn top_bit(u: &Units) -> u32 {
     u.cfg.coeff.total_bits as u32 - 1 - u.cfg.coeff_guard_bits as u32
 }
@@ -134,11 +142,28 @@ fn top_bit(u: &Units) -> u32 {
 /// S = diag(½ or 1), σ ∈ {0, ±½}. Every product is a shift; the exact result is formed at
 /// three extra fraction bits and rounded once per coefficient into the coefficient format
 /// (the model of a wide-enough adder tree), then renormalised if configured.
+#[inline]
 pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &mut S) -> FxQuadric {
     if u.ops.child64 {
-        return child_i64(q, halves, u, sink);
+        child_i64(q, halves, u, sink)
+    } else {
+        child_wide(q, halves, u, sink)
     }
-    let a = &q.a;
+}
+
+/// [`child`] for coefficient words of more than 57 bits beside the sign (allowed by
+/// `vv_fixed` formats, not by the arch validation): the exact intermediates on i128, the
+/// results (coefficient words) back in i64.
+#[cold]
+#[inline(never)]
+fn child_wide<S: EventSink>(
+    q: &FxQuadric,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
+    let a = q.a.map(i128::from);
+    let qb = q.b.map(i128::from);
     let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
     // 2σ ∈ {0, ±1}; halved axes have s = ½.
     let two_sigma = halves.map(|h| match h {
@@ -162,15 +187,15 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
         exact[i] = (a[i] * 8) >> (sh(j) + sh(k));
     }
     for j in 0..3 {
-        exact[6 + j] = ((t[j] + q.b[j]) * 8) >> sh(j);
+        exact[6 + j] = ((t[j] + qb[j]) * 8) >> sh(j);
     }
     // c' = c + Σ σⱼ(tⱼ/2 + bⱼ) = c + Σ (2σⱼ)(tⱼ + 2bⱼ)/4
-    let mut c8 = q.c * 8;
+    let mut c8 = q.c as i128 * 8;
     for j in 0..3 {
-        c8 += two_sigma[j] * 2 * (t[j] + 2 * q.b[j]);
+        c8 += two_sigma[j] * 2 * (t[j] + 2 * qb[j]);
     }
     exact[9] = c8;
-    let mut out = [0i128; 10];
+    let mut out = [0i64; 10];
     let mut err = q.err;
     for k in 0..10 {
         let (r, st) = u.ops.child_round.apply(exact[k]);
@@ -178,7 +203,7 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
         if st.inexact {
             err += WEIGHT[k];
         }
-        out[k] = r;
+        out[k] = r as i64;
     }
     let c = FxQuadric::from_coefs(out, q.exp, err.min(ERR_MAX));
     if u.cfg.renormalise {
@@ -195,9 +220,12 @@ pub fn child<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
 /// every exact value the i128 code forms, formed without overflow, hence the same words.
 #[inline]
 fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &mut S) -> FxQuadric {
-    debug_assert!(q.coefs().iter().all(|&v| u.coeff.fmt.contains_raw(v)));
-    let a = q.a.map(|v| v as i64);
-    let qb = q.b.map(|v| v as i64);
+    debug_assert!(q
+        .coefs()
+        .iter()
+        .all(|&v| u.coeff.fmt.contains_raw(v as i128)));
+    let a = q.a;
+    let qb = q.b;
     let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
     let two_sigma = halves.map(|h| match h {
         Half::Keep => 0i64,
@@ -216,7 +244,7 @@ fn child_i64<S: EventSink>(q: &FxQuadric, halves: [Half; 3], u: &Units, sink: &m
     for (i, &(j, k)) in pairs.iter().enumerate() {
         exact[i] = (a[i] * 8) >> (sh[j] + sh[k]);
     }
-    let mut c8 = q.c as i64 * 8;
+    let mut c8 = q.c * 8;
     for j in 0..3 {
         exact[6 + j] = ((t[j] + qb[j]) * 8) >> sh[j];
         c8 += two_sigma[j] * 2 * (t[j] + 2 * qb[j]);
@@ -267,15 +295,15 @@ fn finish_i64<S: EventSink>(
             } else {
                 (err << n).min(ERR_MAX)
             };
-            return FxQuadric::from_coefs(out.map(|x| (x << n) as i128), exp + n as i32, err);
+            return FxQuadric::from_coefs(out.map(|x| x << n), exp + n as i32, err);
         }
-        let c = FxQuadric::from_coefs(out.map(|x| x as i128), exp, err);
+        let c = FxQuadric::from_coefs(*out, exp, err);
         if len > target {
             return renormalise(&c, u, sink);
         }
         return c;
     }
-    FxQuadric::from_coefs(out.map(|x| x as i128), exp, err)
+    FxQuadric::from_coefs(*out, exp, err)
 }
 
 /// The part of the child update every child of one expansion shares: A' = SAS depends only
@@ -308,7 +336,7 @@ pub fn shared_a(q: &FxQuadric, halved: [bool; 3], u: &Units) -> SharedA {
     let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
     let mut exact = [0i64; 6];
     for (i, &(j, k)) in pairs.iter().enumerate() {
-        exact[i] = (q.a[i] as i64 * 8) >> (sh[j] + sh[k]);
+        exact[i] = (q.a[i] * 8) >> (sh[j] + sh[k]);
     }
     if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut s.words) {
         s.inexact = inexact;
@@ -330,8 +358,8 @@ pub fn child_shared<S: EventSink>(
     if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
         return child(q, halves, u, sink);
     }
-    let a = q.a.map(|v| v as i64);
-    let qb = q.b.map(|v| v as i64);
+    let a = q.a;
+    let qb = q.b;
     let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
     let two_sigma = halves.map(|h| match h {
         Half::Keep => 0i64,
@@ -341,7 +369,7 @@ pub fn child_shared<S: EventSink>(
     let sh = s.halved.map(|h| h as u32);
     // b' and c' at three extra fraction bits, as `child_i64` forms them.
     let mut exact = [0i64; 4];
-    let mut c8 = q.c as i64 * 8;
+    let mut c8 = q.c * 8;
     for j in 0..3 {
         let t = full[j][0] * two_sigma[0] + full[j][1] * two_sigma[1] + full[j][2] * two_sigma[2];
         exact[j] = ((t + qb[j]) * 8) >> sh[j];
@@ -369,9 +397,9 @@ pub fn child_shared<S: EventSink>(
 pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQuadric {
     let v = q.coefs();
     // The largest length is the length of the OR of the magnitudes.
-    let len = 128
+    let len = 64
         - v.iter()
-            .fold(0u128, |m, &x| m | x.unsigned_abs())
+            .fold(0u64, |m, &x| m | x.unsigned_abs())
             .leading_zeros();
     if len == 0 {
         return *q;
@@ -379,6 +407,7 @@ pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQu
     let target = top_bit(u);
     let fmt = u.coeff.fmt;
     if len < target {
+        // target < 64: the shifted words stay below 2^target.
         let n = target - len;
         let out = v.map(|x| x << n);
         let err = if n >= 60 {
@@ -390,14 +419,22 @@ pub fn renormalise<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> FxQu
     } else if len > target {
         let n = len - target;
         let mut err = q.err.div_ceil(1u64 << n.min(62));
-        let mut out = [0i128; 10];
-        for k in 0..10 {
-            let (r, st) = arith::shr(v[k], &fmt, n, &fmt);
-            u.coeff.count(r, st, sink);
-            if st.inexact {
-                err += WEIGHT[k];
+        let mut out = [0i64; 10];
+        // The usual growth (a few bits) on the prepared shift, the ten words counted in one
+        // step; a word that would overflow (or a longer shift) word by word.
+        let prepared = u.ops.renorm_shr.get(n as usize - 1);
+        if let Some(inexact) = prepared.and_then(|op| op.apply_words(&v, &mut out)) {
+            sink.record_words(u.coeff.id, &out, inexact, fmt.overflow);
+            err += (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+        } else {
+            for k in 0..10 {
+                let (r, st) = arith::shr(v[k] as i128, &fmt, n, &fmt);
+                u.coeff.count(r, st, sink);
+                if st.inexact {
+                    err += WEIGHT[k];
+                }
+                out[k] = r as i64;
             }
-            out[k] = r;
         }
         FxQuadric::from_coefs(out, q.exp - n as i32, err.min(ERR_MAX))
     } else {
@@ -442,21 +479,15 @@ pub fn bounds_widened<S: EventSink>(
     let (lo, hi) = if u.ops.child64 {
         // Coefficient words of at most 57 bits beside the sign and err ≤ 2^60: every sum
         // below is under 2^62 in magnitude, so the same sums on i64 words.
-        let a = q.a.map(|v| v as i64);
-        let mut spread = 0i64;
-        for v in [q.b[0], q.b[1], q.b[2]] {
-            spread += (v as i64).abs();
-        }
-        for v in [a[3], a[4], a[5]] {
-            spread += 2 * v.abs();
-        }
+        let a = &q.a;
+        let mut spread = q.b[0].abs() + q.b[1].abs() + q.b[2].abs();
+        spread += 2 * (a[3].abs() + a[4].abs() + a[5].abs());
         if widen {
             spread += q.err as i64;
         }
-        let neg: i64 = a[..3].iter().map(|&v| v.min(0)).sum();
-        let pos: i64 = a[..3].iter().map(|&v| v.max(0)).sum();
-        let c = q.c as i64;
-        let (lo, hi) = (c + neg - spread, c + pos + spread);
+        let neg = a[0].min(0) + a[1].min(0) + a[2].min(0);
+        let pos = a[0].max(0) + a[1].max(0) + a[2].max(0);
+        let (lo, hi) = (q.c + neg - spread, q.c + pos + spread);
         let d = &u.ops.bounds_dir;
         if let (Some((l, il)), Some((h, ih))) = (d.apply64(lo, false), d.apply64(hi, true)) {
             // Neither end overflowed: both counted in one step.
@@ -466,10 +497,10 @@ pub fn bounds_widened<S: EventSink>(
         }
         (lo as i128, hi as i128)
     } else {
-        let a = &q.a;
+        let a = q.a.map(i128::from);
         let mut spread = 0i128;
-        for v in [q.b[0], q.b[1], q.b[2]] {
-            spread += v.abs();
+        for v in q.b {
+            spread += (v as i128).abs();
         }
         for v in [a[3], a[4], a[5]] {
             spread += 2 * v.abs();
@@ -479,7 +510,8 @@ pub fn bounds_widened<S: EventSink>(
         }
         let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
         let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
-        (q.c + neg - spread, q.c + pos + spread)
+        let c = q.c as i128;
+        (c + neg - spread, c + pos + spread)
     };
     // The adder tree is exact (docs/FIXED_POINT.md, "Widths that are exact"); the result is
     // rounded outward into the bounds word (lo down, hi up), with its overflow mode.
@@ -1008,9 +1040,17 @@ pub fn free_form_centre<S: EventSink>(
     let f = u.freeform.fmt;
     let cf = u.coeff.fmt;
     let pf = u.pert_align.fmt;
-    let mut v = counted(&u.freeform, arith::requantise(q[0].c, &cf, &f), sink);
+    let mut v = counted(
+        &u.freeform,
+        arith::requantise(q[0].c as i128, &cf, &f),
+        sink,
+    );
     for (i, &a) in factors.iter().enumerate() {
-        let c = counted(&u.freeform, arith::requantise(q[i + 1].c, &cf, &f), sink);
+        let c = counted(
+            &u.freeform,
+            arith::requantise(q[i + 1].c as i128, &cf, &f),
+            sink,
+        );
         let xf = f.frac_bits as i32;
         let t = perturbation_term(c, xf, q[i + 1].exp, a, false, q[0].exp, u, sink);
         v = counted(&u.freeform, arith::add(v, &f, t, &pf, &f), sink);
@@ -1093,7 +1133,7 @@ mod tests {
         assert_eq!(back, g, "shifts and adds are exact on dyadic input");
         assert_eq!(q.err, 0);
         // The largest coefficient sits right under the guard bits.
-        let len = q.coefs().iter().map(|&v| bitlen(v)).max().unwrap();
+        let len = q.coefs().iter().map(|&v| bitlen(v as i128)).max().unwrap();
         assert_eq!(len, top_bit(&u));
     }
 
@@ -1248,6 +1288,311 @@ mod tests {
             q = child(&q, [Half::Upper; 3], &u, &mut reg);
         }
         assert_eq!(reg.counters(u.coeff.id).unwrap().overflows, 0);
+    }
+}
+
+/// The quadric and its child update, renormalisation and interval sums as they were written
+/// on `i128` words (before the 64-bit words, the prepared roundings and the shared A'), with
+/// every rounding done by `vv_fixed::arith::exact`: the reference the fast code is checked
+/// against, word for word and event for event.
+#[cfg(test)]
+pub(crate) mod exact128 {
+    use super::{directed_reference, FxQuadric, Half, Units, ERR_MAX, WEIGHT};
+    use vv_fixed::arith::exact as ar;
+    use vv_fixed::{EventSink, QFormat};
+
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Q128 {
+        pub a: [i128; 6],
+        pub b: [i128; 3],
+        pub c: i128,
+        pub exp: i32,
+        pub err: u64,
+    }
+
+    impl Q128 {
+        pub fn of(q: &FxQuadric) -> Q128 {
+            Q128 {
+                a: q.a.map(i128::from),
+                b: q.b.map(i128::from),
+                c: q.c as i128,
+                exp: q.exp,
+                err: q.err,
+            }
+        }
+
+        fn coefs(&self) -> [i128; 10] {
+            let a = &self.a;
+            [
+                a[0], a[1], a[2], a[3], a[4], a[5], self.b[0], self.b[1], self.b[2], self.c,
+            ]
+        }
+
+        fn from_coefs(v: [i128; 10], exp: i32, err: u64) -> Q128 {
+            Q128 {
+                a: [v[0], v[1], v[2], v[3], v[4], v[5]],
+                b: [v[6], v[7], v[8]],
+                c: v[9],
+                exp,
+                err,
+            }
+        }
+    }
+
+    fn top_bit(u: &Units) -> u32 {
+        u.cfg.coeff.total_bits as u32 - 1 - u.cfg.coeff_guard_bits as u32
+    }
+
+    pub fn child<S: EventSink>(q: &Q128, halves: [Half; 3], u: &Units, sink: &mut S) -> Q128 {
+        let a = &q.a;
+        let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+        let two_sigma = halves.map(|h| match h {
+            Half::Keep => 0i128,
+            Half::Lower => -1,
+            Half::Upper => 1,
+        });
+        let halved = halves.map(|h| h != Half::Keep);
+        let mut t = [0i128; 3];
+        for j in 0..3 {
+            for k in 0..3 {
+                t[j] += full[j][k] * two_sigma[k];
+            }
+        }
+        let sh = |j: usize| if halved[j] { 1u32 } else { 0 };
+        let pairs = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+        let mut exact = [0i128; 10];
+        for (i, &(j, k)) in pairs.iter().enumerate() {
+            exact[i] = (a[i] * 8) >> (sh(j) + sh(k));
+        }
+        for j in 0..3 {
+            exact[6 + j] = ((t[j] + q.b[j]) * 8) >> sh(j);
+        }
+        let mut c8 = q.c * 8;
+        for j in 0..3 {
+            c8 += two_sigma[j] * 2 * (t[j] + 2 * q.b[j]);
+        }
+        exact[9] = c8;
+        let fmt = u.coeff.fmt;
+        let at3 = QFormat::signed(64, fmt.frac_bits.saturating_add(3));
+        let mut out = [0i128; 10];
+        let mut err = q.err;
+        for k in 0..10 {
+            let (r, st) = ar::requantise(exact[k], &at3, &fmt);
+            u.coeff.count(r, st, sink);
+            if st.inexact {
+                err += WEIGHT[k];
+            }
+            out[k] = r;
+        }
+        let c = Q128::from_coefs(out, q.exp, err.min(ERR_MAX));
+        if u.cfg.renormalise {
+            renormalise(&c, u, sink)
+        } else {
+            c
+        }
+    }
+
+    pub fn renormalise<S: EventSink>(q: &Q128, u: &Units, sink: &mut S) -> Q128 {
+        let v = q.coefs();
+        let len = 128
+            - v.iter()
+                .fold(0u128, |m, &x| m | x.unsigned_abs())
+                .leading_zeros();
+        if len == 0 {
+            return *q;
+        }
+        let target = top_bit(u);
+        let fmt = u.coeff.fmt;
+        if len < target {
+            let n = target - len;
+            let err = if n >= 60 {
+                ERR_MAX
+            } else {
+                (q.err << n).min(ERR_MAX)
+            };
+            Q128::from_coefs(v.map(|x| x << n), q.exp + n as i32, err)
+        } else if len > target {
+            let n = len - target;
+            let mut err = q.err.div_ceil(1u64 << n.min(62));
+            let mut out = [0i128; 10];
+            for k in 0..10 {
+                let (r, st) = ar::shr(v[k], &fmt, n, &fmt);
+                u.coeff.count(r, st, sink);
+                if st.inexact {
+                    err += WEIGHT[k];
+                }
+                out[k] = r;
+            }
+            Q128::from_coefs(out, q.exp - n as i32, err.min(ERR_MAX))
+        } else {
+            *q
+        }
+    }
+
+    pub fn bounds_widened<S: EventSink>(
+        q: &Q128,
+        widen: bool,
+        u: &Units,
+        sink: &mut S,
+    ) -> (i128, i128) {
+        let a = &q.a;
+        let mut spread = 0i128;
+        for v in q.b {
+            spread += v.abs();
+        }
+        for v in [a[3], a[4], a[5]] {
+            spread += 2 * v.abs();
+        }
+        if widen {
+            spread += q.err as i128;
+        }
+        let neg: i128 = a[..3].iter().map(|&v| v.min(0)).sum();
+        let pos: i128 = a[..3].iter().map(|&v| v.max(0)).sum();
+        let (lo, hi) = (q.c + neg - spread, q.c + pos + spread);
+        let (cf, bf) = (u.coeff.fmt, u.bounds.fmt);
+        let (l, sl) = directed_reference(lo, &cf, &bf, false);
+        u.bounds.count(l, sl, sink);
+        let (h, sh) = directed_reference(hi, &cf, &bf, true);
+        u.bounds.count(h, sh, sink);
+        (l, h)
+    }
+}
+
+#[cfg(test)]
+mod words64_equal_exact128 {
+    use super::exact128::{self, Q128};
+    use super::*;
+    use crate::arch::ArchConfig;
+    use crate::datapath::w4::EventLog;
+    use proptest::prelude::*;
+    use vv_fixed::{DatapathRegistry, Overflow, Rounding};
+
+    /// A coefficient word of any width `vv_fixed` allows (2..=64 bits: the arch allows at
+    /// most 48, wider ones take the i128 intermediates), at least one integer bit, every
+    /// rounding and overflow mode; a guard in its allowed range; renormalisation or not;
+    /// a random signed bounds word.
+    fn arb_arch() -> impl Strategy<Value = ArchConfig> {
+        (
+            8u8..=64,
+            0u8..=60,
+            0u8..3,
+            any::<bool>(),
+            2u8..=16,
+            any::<bool>(),
+            (8u8..=64, 0u8..=60, any::<bool>()),
+        )
+            .prop_map(|(t, f, r, wrap, g, renorm, (bt, bfr, bwrap))| {
+                let mut arch = ArchConfig::baseline();
+                let d = &mut arch.datapath;
+                let rounding = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][r as usize];
+                let ov = |w: bool| if w { Overflow::Wrap } else { Overflow::Saturate };
+                d.coeff = QFormat::new(t, (f % (t - 1)) as i8, true, rounding, ov(wrap)).unwrap();
+                d.coeff_guard_bits = g.min(t - 6).max(2);
+                d.renormalise = renorm;
+                d.bounds = QFormat::new(bt, (bfr % bt) as i8, true, Rounding::Truncate, ov(bwrap)).unwrap();
+                arch
+            })
+    }
+
+    fn arb_half() -> impl Strategy<Value = [Half; 3]> {
+        (0usize..4, 0usize..8).prop_map(|(kind, oct)| {
+            let s = |bit: usize| {
+                if oct >> bit & 1 == 1 {
+                    Half::Upper
+                } else {
+                    Half::Lower
+                }
+            };
+            match kind {
+                0 | 1 => [s(0), s(1), s(2)],
+                2 => [Half::Keep, Half::Keep, s(2)],
+                _ => [s(0), s(1), Half::Keep],
+            }
+        })
+    }
+
+    /// A raw word of format `f` of a random length (every shift occurs), or one of its ends.
+    fn word(v: i64, len: u32, f: &QFormat) -> i64 {
+        match len {
+            0 => f.min_raw() as i64,
+            1 => f.max_raw() as i64,
+            _ => {
+                let len = len.min(f.total_bits as u32);
+                (v >> (64 - len)) as i64
+            }
+        }
+    }
+
+    fn units(arch: &ArchConfig) -> Units {
+        Units::new(&arch.datapath, &mut DatapathRegistry::new()).unwrap()
+    }
+
+    proptest! {
+        /// A descent from random coefficient words: `child`, `child_shared` (with the
+        /// expansion's shared A', sometimes made for other halved axes) and the interval
+        /// sums give the i128 reference's words, error bound, exponent and ordered events.
+        #[test]
+        fn descent_equals_the_i128_reference(arch in arb_arch(), raw in prop::array::uniform10((any::<i64>(), 0u32..=64)),
+                                             err in 0u64..64, path in prop::collection::vec(arb_half(), 1..16)) {
+            let u = units(&arch);
+            let f = u.coeff.fmt;
+            let v = raw.map(|(x, l)| word(x, l, &f));
+            let mut q = FxQuadric::from_coefs(v, 0, err);
+            let mut o = q;
+            let mut r = Q128::of(&q);
+            for (d, h) in path.iter().enumerate() {
+                let halved = if d % 5 == 4 { [true, false, true] } else { h.map(|x| x != Half::Keep) };
+                let (mut fast, mut shared, mut slow) = (EventLog::default(), EventLog::default(), EventLog::default());
+                let sa = shared_a(&o, halved, &u);
+                o = child_shared(&o, &sa, *h, &u, &mut shared);
+                q = child(&q, *h, &u, &mut fast);
+                r = exact128::child(&r, *h, &u, &mut slow);
+                prop_assert_eq!(Q128::of(&q), r);
+                prop_assert_eq!(Q128::of(&o), r);
+                prop_assert_eq!(&fast, &slow);
+                prop_assert_eq!(&shared, &slow);
+                for widen in [false, true] {
+                    let (mut fast, mut slow) = (EventLog::default(), EventLog::default());
+                    prop_assert_eq!(bounds_widened(&q, widen, &u, &mut fast),
+                                    exact128::bounds_widened(&r, widen, &u, &mut slow));
+                    prop_assert_eq!(&fast, &slow);
+                }
+            }
+        }
+
+        /// Renormalisation of random words (any growth, short and long right shifts, left
+        /// shifts, words at the format's ends) equals the i128 reference.
+        #[test]
+        fn renormalise_equals_the_i128_reference(arch in arb_arch(), raw in prop::array::uniform10((any::<i64>(), 0u32..=64)),
+                                                 err in 0u64..(1 << 61), exp in -80i32..80) {
+            let mut arch = arch;
+            arch.datapath.renormalise = true;
+            let u = units(&arch);
+            let v = raw.map(|(x, l)| word(x, l, &u.coeff.fmt));
+            let q = FxQuadric::from_coefs(v, exp, err.min(ERR_MAX));
+            let (mut fast, mut slow) = (EventLog::default(), EventLog::default());
+            let a = renormalise(&q, &u, &mut fast);
+            let b = exact128::renormalise(&Q128::of(&q), &u, &mut slow);
+            prop_assert_eq!(Q128::of(&a), b);
+            prop_assert_eq!(&fast, &slow);
+        }
+    }
+
+    /// The setup decision: the validated widths take the i64 update, wider words the i128
+    /// intermediates (and the test above covers both).
+    #[test]
+    fn the_i64_update_is_chosen_for_every_allowed_width() {
+        for t in 8..=48u8 {
+            let mut arch = ArchConfig::baseline();
+            arch.datapath.coeff.total_bits = t;
+            arch.datapath.coeff.frac_bits = (t / 2) as i8;
+            arch.datapath.coeff_guard_bits = 2;
+            assert!(arch.validate().is_ok(), "{t} bits");
+            assert!(units(&arch).ops.child64);
+        }
+        let mut arch = ArchConfig::baseline();
+        arch.datapath.coeff.total_bits = 59;
+        assert!(!units(&arch).ops.child64);
     }
 }
 

@@ -100,6 +100,9 @@ pub struct Units {
 pub struct Ops {
     /// Child update: the exact coefficient at three extra fraction bits into `coeff`.
     pub child_round: Requant,
+    /// Renormalisation after growth: the coefficient words shifted right by 1 to 4 bits
+    /// (`arith::shr` within `coeff`), index n − 1 (`evaluator::renormalise`).
+    pub renorm_shr: [Requant; 4],
     /// Child update on `i64` words: `coeff` has at most 57 bits beside the sign, so every
     /// exact intermediate of the update fits an `i64` (`evaluator::child`).
     pub child64: bool,
@@ -171,6 +174,7 @@ impl Ops {
                 &QFormat::signed(64, c.coeff.frac_bits.saturating_add(3)),
                 &c.coeff,
             ),
+            renorm_shr: std::array::from_fn(|i| Requant::shr(&c.coeff, i as u32 + 1, &c.coeff)),
             child64: c.coeff.total_bits as u32 - c.coeff.signed as u32 <= 57,
             bounds_dir: evaluator::Directed::new(&c.coeff, &c.bounds),
             pert_add: evaluator::AddDirected::new(&c.bounds, &c.pert_align),

@@ -299,28 +299,30 @@ fn gradient<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> ([i128; 4], i128) {
-    let a = &q.a;
+    // The coefficient words widened: the products below are exact on i128.
+    let a = q.a.map(i128::from);
+    let (qb, qc) = (q.b.map(i128::from), q.c as i128);
     let rows = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
     let cf = u.coeff.fmt.frac_bits as i32;
     let gf = u.grad.fmt;
     // Exact: A·u at cf + fu fraction bits.
     let au = rows.map(|r| r[0] * uu[0] + r[1] * uu[1] + r[2] * uu[2]);
-    let bu = q.b[0] * uu[0] + q.b[1] * uu[1] + q.b[2] * uu[2];
+    let bu = qb[0] * uu[0] + qb[1] * uu[1] + qb[2] * uu[2];
     let mut g = [0; 4];
     for k in 0..3 {
         // A·u + b/2 at cf + fu + 1.
-        let v = 2 * au[k] + (q.b[k] << fu);
+        let v = 2 * au[k] + (qb[k] << fu);
         g[k] = counted(&u.grad, scaled(v, cf + fu + 1, &gf), sink);
     }
     // b·u/2 + c at cf + fu + 1.
     g[3] = counted(
         &u.grad,
-        scaled(bu + (q.c << (fu + 1)), cf + fu + 1, &gf),
+        scaled(bu + (qc << (fu + 1)), cf + fu + 1, &gf),
         sink,
     );
     // uᵀAu + b·u + c at cf + 2fu.
     let uau = au[0] * uu[0] + au[1] * uu[1] + au[2] * uu[2];
-    let val = uau + (bu << fu) + (q.c << (2 * fu));
+    let val = uau + (bu << fu) + (qc << (2 * fu));
     let qv = counted(&u.grad, scaled(val, cf + 2 * fu, &gf), sink);
     (g, qv)
 }
