@@ -175,6 +175,22 @@ impl Tally {
         self.range.record_abs(raw.unsigned_abs());
     }
 
+    /// Adds the counts of `n` results, none of them overflowed, `inexact` of them inexact,
+    /// without their words: those go into the range separately ([`Tally::record_range`]; a
+    /// range is a max, a min and an OR, so a word seen again adds nothing).
+    #[inline(always)]
+    pub fn add_exact(&mut self, n: u64, inexact: u64) {
+        self.ops += n;
+        self.inexact += inexact;
+    }
+
+    /// Adds words (raw words of a format of at most 64 bits) to the range only, their counts
+    /// being added by [`Tally::add_exact`].
+    #[inline(always)]
+    pub fn record_range(&mut self, raws: &[i64]) {
+        self.range.record_words(raws);
+    }
+
     /// The counters these results add on a datapath whose overflow mode is `mode`.
     pub fn counters(&self, mode: Overflow) -> DpCounters {
         let (saturations, wraps) = match mode {

@@ -778,6 +778,9 @@ impl<'a> Setup<'a> {
         let halved = [!pixel, !pixel, zs[0] != Half::Keep];
         let mut shared = std::mem::take(&mut pool.shared);
         shared.clear();
+        // A counting sink takes the children's coefficient words as one tally (the shared
+        // A' words in its range once): `ev::child_tallied`.
+        let mut tally = vv_fixed::Tally::default();
         for e in &node.objs {
             shared.extend(
                 node.quadrics(e)
@@ -808,7 +811,12 @@ impl<'a> Setup<'a> {
                         n.coeff_updates += 10 * q.len() as u64;
                         let start = child.quads.len() as u32;
                         for fq in q {
-                            let c = ev::child_shared(fq, &shared[k], [sx, sy, sz], &self.u, sink);
+                            let h = [sx, sy, sz];
+                            let c = if S::TALLIES {
+                                ev::child_tallied(fq, &mut shared[k], h, &self.u, sink, &mut tally)
+                            } else {
+                                ev::child_shared(fq, &shared[k], h, &self.u, sink)
+                            };
                             k += 1;
                             child
                                 .quads
@@ -819,6 +827,12 @@ impl<'a> Setup<'a> {
                     children.push(child);
                 }
             }
+        }
+        if S::TALLIES {
+            for s in &shared {
+                ev::record_shared_range(s, &mut tally);
+            }
+            sink.record_tally(self.u.coeff.id, &tally, self.u.coeff.fmt.overflow);
         }
         pool.shared = shared;
     }
@@ -1244,6 +1258,61 @@ impl<O: EventSink> Functional<'_, '_, O> {
             self.done[i] = true;
             let (x, y) = leaf.xy();
             self.tree.mark(x, y);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+    use vv_fixed::{DpCounters, DpId, Overflow, Status};
+
+    /// A sink that sees every word (not `TALLIES`): the models then take the word-by-word
+    /// paths, each count and range as recorded one by one.
+    #[derive(Default)]
+    struct EveryWord(BTreeMap<u32, DpCounters>);
+
+    impl EventSink for EveryWord {
+        fn record(&mut self, dp: DpId, _: i128, st: Status, mode: Overflow) {
+            self.0.entry(dp.0).or_default().record(st, mode);
+        }
+    }
+
+    fn scene(name: &str) -> Scene {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenes").join(name);
+        let src = std::fs::read_to_string(&p).unwrap();
+        Scene::parse(&src, name, p.parent().unwrap(), Some((24, 24))).unwrap()
+    }
+
+    /// The counting sinks' paths (the children's coefficient words as one tally per
+    /// expansion, `evaluator::child_tallied`) leave the same datapath report (counts and
+    /// ranges), image and work as recording every word, on free forms with perturbations,
+    /// baseline and narrow words, with and without renormalisation (the overflow fallback:
+    /// `evaluator`'s `tallied_child_equals_child`).
+    #[test]
+    fn tallied_expansion_equals_every_word() {
+        for name in ["freeform.ron", "figure4-untextured.ron"] {
+            let s = scene(name);
+            for (arch, renorm) in [
+                (ArchConfig::baseline(), true),
+                (ArchConfig::narrow(), true),
+                (ArchConfig::narrow(), false),
+            ] {
+                let mut arch = arch;
+                arch.datapath.renormalise = renorm;
+                let a = render(&s, &arch).unwrap();
+                let mut every = EveryWord::default();
+                let b = render_observed(&s, &arch, &mut every).unwrap();
+                assert_eq!(a.image.rgb, b.image.rgb, "{name}");
+                assert_eq!(a.counters, b.counters, "{name}");
+                assert_eq!(a.fixed_point, b.fixed_point, "{name} renormalise {renorm}");
+                // The observer saw every coefficient word one by one.
+                let coeff = &a.fixed_point["coeff"].counters;
+                let u = Units::new(&arch.datapath, &mut DatapathRegistry::new()).unwrap();
+                assert_eq!(every.0[&u.coeff.id.0].ops, coeff.ops, "{name}");
+                assert!(coeff.ops > 0);
+            }
         }
     }
 }

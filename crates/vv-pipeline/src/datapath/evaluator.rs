@@ -280,13 +280,23 @@ fn finish_i64<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> FxQuadric {
+    let or = out.iter().fold(0u64, |m, &x| m | x.unsigned_abs());
+    finish_or(out, or, exp, err, u, sink)
+}
+
+/// [`finish_i64`] with `or` = the OR of the words' magnitudes (their largest length).
+#[inline(always)]
+fn finish_or<S: EventSink>(
+    out: &[i64; 10],
+    or: u64,
+    exp: i32,
+    err: u64,
+    u: &Units,
+    sink: &mut S,
+) -> FxQuadric {
     let err = err.min(ERR_MAX);
     if u.cfg.renormalise {
-        let len = 64
-            - out
-                .iter()
-                .fold(0u64, |m, &x| m | x.unsigned_abs())
-                .leading_zeros();
+        let len = 64 - or.leading_zeros();
         let target = top_bit(u);
         if len != 0 && len < target {
             let n = target - len;
@@ -320,6 +330,11 @@ pub struct SharedA {
     halved: [bool; 3],
     /// Made on the i64 path without overflow (otherwise every child takes [`child`]).
     ok: bool,
+    /// OR of the words' magnitudes (their part of a child's renormalisation length).
+    or: u64,
+    /// Used by a [`child_tallied`]: its words are in that tally's counts, not yet in its
+    /// range ([`record_shared_range`]).
+    used: bool,
 }
 
 /// [`SharedA`] of quadric `q` for children halved on the axes `halved`.
@@ -341,8 +356,70 @@ pub fn shared_a(q: &FxQuadric, halved: [bool; 3], u: &Units) -> SharedA {
     if let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut s.words) {
         s.inexact = inexact;
         s.ok = true;
+        s.or = s.words.iter().fold(0u64, |m, &x| m | x.unsigned_abs());
     }
     s
+}
+
+/// [`child_shared`] for a sink that only counts (`EventSink::TALLIES`): the same quadric,
+/// its ten words' counts added to `tally` instead of recorded one by one, and the range of
+/// only the four words it makes (b', c'); the shared A' words, the same in every child, go
+/// into the range once per expansion ([`record_shared_range`], for each `s` marked used).
+/// The caller hands `tally` to the sink ([`EventSink::record_tally`]); the rare updates that
+/// do not take the shared words (an overflow, other halved axes) record theirs directly.
+#[inline]
+pub fn child_tallied<S: EventSink>(
+    q: &FxQuadric,
+    s: &mut SharedA,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+    tally: &mut vv_fixed::Tally,
+) -> FxQuadric {
+    debug_assert!(S::TALLIES);
+    if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
+        return child(q, halves, u, sink);
+    }
+    let a = q.a;
+    let qb = q.b;
+    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
+    let two_sigma = halves.map(|h| match h {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    });
+    let sh = s.halved.map(|h| h as u32);
+    let mut exact = [0i64; 4];
+    let mut c8 = q.c * 8;
+    for j in 0..3 {
+        let t = full[j][0] * two_sigma[0] + full[j][1] * two_sigma[1] + full[j][2] * two_sigma[2];
+        exact[j] = ((t + qb[j]) * 8) >> sh[j];
+        c8 += two_sigma[j] * 2 * (t + 2 * qb[j]);
+    }
+    exact[3] = c8;
+    let mut bc = [0i64; 4];
+    let Some(inexact_bc) = u.ops.child_round.apply_words(&exact, &mut bc) else {
+        return child(q, halves, u, sink);
+    };
+    s.used = true;
+    tally.add_exact(10, (s.inexact.count_ones() + inexact_bc.count_ones()) as u64);
+    tally.record_range(&bc);
+    let out = [
+        s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
+        bc[2], bc[3],
+    ];
+    let inexact = s.inexact | inexact_bc << 6;
+    let err = q.err + (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
+    let or = bc.iter().fold(s.or, |m, &x| m | x.unsigned_abs());
+    finish_or(&out, or, q.exp, err, u, sink)
+}
+
+/// Adds the shared A' words of `s` to `tally`'s range if a [`child_tallied`] used them.
+#[inline]
+pub fn record_shared_range(s: &SharedA, tally: &mut vv_fixed::Tally) {
+    if s.used {
+        tally.record_range(&s.words);
+    }
 }
 
 /// [`child`] of `q` with `s` = [`shared_a`] of the same quadric (for the halved axes of
@@ -1251,6 +1328,44 @@ mod tests {
             prop_assert_eq!(r64.range(u.bounds.id), r128.range(u.bounds.id));
             prop_assert_eq!(rsh.counters(u.coeff.id), r128.counters(u.coeff.id));
             prop_assert_eq!(rsh.range(u.coeff.id), r128.range(u.coeff.id));
+        }
+    }
+
+    /// The tallied child update (a counting sink's path) leaves the registry and the
+    /// quadric of `child`, also where words overflow (the fallback) and renormalise.
+    #[test]
+    fn tallied_child_equals_child() {
+        for (renorm, wrap) in [(false, false), (false, true), (true, false)] {
+            let mut arch = ArchConfig::narrow();
+            arch.datapath.renormalise = renorm;
+            if wrap {
+                arch.datapath.coeff.overflow = vv_fixed::Overflow::Wrap;
+            }
+            let (u, mut reg) = units(&arch);
+            let l = LocalQuadric {
+                a: [90.0; 6],
+                b: [90.0; 3],
+                c: 90.0,
+            };
+            let mut q = quantise(&l, &u, &mut reg);
+            let mut t = q;
+            let mut treg = reg.clone();
+            for d in 0..10 {
+                let h = match d % 4 {
+                    3 => [Half::Lower, Half::Upper, Half::Keep],
+                    _ => [Half::Upper; 3],
+                };
+                let mut s = shared_a(&t, h.map(|x| x != Half::Keep), &u);
+                let mut tally = vv_fixed::Tally::default();
+                t = child_tallied(&t, &mut s, h, &u, &mut treg, &mut tally);
+                record_shared_range(&s, &mut tally);
+                treg.record_tally(u.coeff.id, &tally, u.coeff.fmt.overflow);
+                q = child(&q, h, &u, &mut reg);
+                assert_eq!(t, q, "depth {d}");
+            }
+            assert_eq!(treg.counters(u.coeff.id), reg.counters(u.coeff.id));
+            assert_eq!(treg.range(u.coeff.id), reg.range(u.coeff.id));
+            assert!(renorm || reg.counters(u.coeff.id).unwrap().overflows > 0);
         }
     }
 
