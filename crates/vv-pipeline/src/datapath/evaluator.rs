@@ -547,6 +547,7 @@ pub fn nominal_bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (
 }
 
 /// [`bounds`] (`widen`) or [`nominal_bounds`] (not).
+#[inline(always)]
 pub fn bounds_widened<S: EventSink>(
     q: &FxQuadric,
     widen: bool,
@@ -847,20 +848,29 @@ pub fn perturbation_term<S: EventSink>(
     let (fac, neg) = match factor {
         Factor::Finite { mag, neg } => (mag, neg),
         // An unbounded w⁴ (node reaching the eye plane): the bound is the format's end.
-        Factor::Unbounded { neg } => {
-            // Round the magnitude up when the signed result is to be rounded up and positive.
-            let m = if up != neg {
-                u.pert_align.fmt.max_raw()
-            } else {
-                0
-            };
-            return if neg { -m } else { m };
-        }
+        Factor::Unbounded { neg } => return unbounded_term(up, neg, u),
     };
     if fac.m == 0 {
         return 0;
     }
     term_product(x, x_frac, k, fac, neg, up, k0, u, sink)
+}
+
+/// [`perturbation_term`] of an unbounded factor: the end of the `pert_align` word (out of
+/// line: rare, and its range is not worked out on the usual path).
+#[inline(never)]
+fn unbounded_term(up: bool, neg: bool, u: &Units) -> i128 {
+    // Round the magnitude up when the signed result is to be rounded up and positive.
+    let m = if up != neg {
+        u.pert_align.fmt.max_raw()
+    } else {
+        0
+    };
+    if neg {
+        -m
+    } else {
+        m
+    }
 }
 
 /// The product of [`perturbation_term`] for x > 0 and a non-zero finite factor: mantissas of
@@ -1072,6 +1082,13 @@ impl AddDirected {
                 return (v, Status::default());
             }
         }
+        self.apply_general(a, b, up)
+    }
+
+    /// [`AddDirected::apply`] with alignment, rounding or overflow (out of line: its shift
+    /// masks are not worked out on the usual path).
+    #[inline(never)]
+    fn apply_general(&self, a: i128, b: i128, up: bool) -> (i128, Status) {
         let v = (a << self.sa) + (b << self.sb);
         let (w, inexact) = if self.d == 0 {
             // An exact left shift by 0, clamped far beyond any word as `directed` does.
