@@ -1280,7 +1280,9 @@ mod tests {
     }
 
     fn scene(name: &str) -> Scene {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/scenes").join(name);
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs/scenes")
+            .join(name);
         let src = std::fs::read_to_string(&p).unwrap();
         Scene::parse(&src, name, p.parent().unwrap(), Some((24, 24))).unwrap()
     }

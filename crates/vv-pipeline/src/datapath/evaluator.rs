@@ -402,7 +402,10 @@ pub fn child_tallied<S: EventSink>(
         return child(q, halves, u, sink);
     };
     s.used = true;
-    tally.add_exact(10, (s.inexact.count_ones() + inexact_bc.count_ones()) as u64);
+    tally.add_exact(
+        10,
+        (s.inexact.count_ones() + inexact_bc.count_ones()) as u64,
+    );
     tally.record_range(&bc);
     let out = [
         s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
@@ -1616,12 +1619,20 @@ mod words64_equal_exact128 {
             .prop_map(|(t, f, r, wrap, g, renorm, (bt, bfr, bwrap))| {
                 let mut arch = ArchConfig::baseline();
                 let d = &mut arch.datapath;
-                let rounding = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][r as usize];
-                let ov = |w: bool| if w { Overflow::Wrap } else { Overflow::Saturate };
+                let rounding =
+                    [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][r as usize];
+                let ov = |w: bool| {
+                    if w {
+                        Overflow::Wrap
+                    } else {
+                        Overflow::Saturate
+                    }
+                };
                 d.coeff = QFormat::new(t, (f % (t - 1)) as i8, true, rounding, ov(wrap)).unwrap();
                 d.coeff_guard_bits = g.min(t - 6).max(2);
                 d.renormalise = renorm;
-                d.bounds = QFormat::new(bt, (bfr % bt) as i8, true, Rounding::Truncate, ov(bwrap)).unwrap();
+                d.bounds = QFormat::new(bt, (bfr % bt) as i8, true, Rounding::Truncate, ov(bwrap))
+                    .unwrap();
                 arch
             })
     }
@@ -1650,7 +1661,7 @@ mod words64_equal_exact128 {
             1 => f.max_raw() as i64,
             _ => {
                 let len = len.min(f.total_bits as u32);
-                (v >> (64 - len)) as i64
+                v >> (64 - len)
             }
         }
     }
