@@ -171,7 +171,7 @@ struct Sched {
 
 impl Sched {
     /// Makes sure `u` is ticked no later than `cycle` (> now).
-    #[inline]
+    #[inline(always)]
     fn wake(&mut self, now: u64, u: u32, cycle: u64) {
         let s = &mut self.scheduled[u as usize];
         if cycle < *s {
@@ -214,46 +214,44 @@ impl<M> Ctx<'_, M> {
         UnitId(self.unit)
     }
 
-    #[inline]
-    fn check(&mut self, f: FifoId, op: PortOp) -> bool {
-        let ok = match self.fifos.get(f.index()) {
-            Some(q) => match op {
-                PortOp::Push => q.writer == self.unit,
-                PortOp::Pop => q.reader == self.unit,
-            },
-            None => false,
-        };
-        if !ok && self.misuse.is_none() {
+    /// The FIFO `f` if this unit holds its port `op`; records the first misuse otherwise.
+    /// One bounds check serves the test and the access.
+    #[inline(always)]
+    fn port(&mut self, f: FifoId, op: PortOp) -> Option<&mut Fifo<M>> {
+        let unit = self.unit;
+        if let Some(q) = self.fifos.get_mut(f.index()) {
+            let holder = match op {
+                PortOp::Push => q.writer,
+                PortOp::Pop => q.reader,
+            };
+            if holder == unit {
+                return Some(q);
+            }
+        }
+        if self.misuse.is_none() {
             self.misuse = Some((f.0, op));
         }
-        ok
+        None
     }
 
     /// Items of input `f` that may be popped this cycle.
     #[inline]
     pub fn available(&mut self, f: FifoId) -> usize {
-        if !self.check(f, PortOp::Pop) {
-            return 0;
-        }
-        self.fifos[f.index()].visible(self.now)
+        let now = self.now;
+        self.port(f, PortOp::Pop).map_or(0, |q| q.visible(now))
     }
 
     /// Oldest visible item of input `f`.
     #[inline]
     pub fn peek(&mut self, f: FifoId) -> Option<&M> {
-        if !self.check(f, PortOp::Pop) {
-            return None;
-        }
-        self.fifos[f.index()].peek(self.now)
+        let now = self.now;
+        self.port(f, PortOp::Pop)?.peek(now)
     }
 
     /// Removes the oldest visible item of input `f`. The room it frees is
     /// seen by the writer from the next cycle on.
     #[inline]
     pub fn pop(&mut self, f: FifoId) -> Option<M> {
-        if !self.check(f, PortOp::Pop) {
-            return None;
-        }
         // One test when no observer is attached; the observed path is out of line.
         if self.obs.is_some() {
             return self.pop_observed(f);
@@ -264,12 +262,13 @@ impl<M> Ctx<'_, M> {
     #[inline(always)]
     fn pop_plain(&mut self, f: FifoId) -> Option<M> {
         let now = self.now;
-        let q = &mut self.fifos[f.index()];
+        let smart = self.smart;
+        let q = self.port(f, PortOp::Pop)?;
         let item = q.pop(now)?;
         let writer = q.writer;
         *self.fifo_items -= 1;
         self.pops += 1;
-        if self.smart {
+        if smart {
             self.sched.wake(now, writer, now + 1);
         }
         Some(item)
@@ -277,7 +276,11 @@ impl<M> Ctx<'_, M> {
 
     #[inline(never)]
     fn pop_observed(&mut self, f: FifoId) -> Option<M> {
-        let words = self.fifos[f.index()].q.front().map_or(0, |s| s.words);
+        let words = self
+            .fifos
+            .get(f.index())
+            .and_then(|q| q.q.front())
+            .map_or(0, |s| s.words);
         let item = self.pop_plain(f)?;
         if let Some(o) = self.obs.as_deref_mut() {
             o.pop(self.now, f, &item, words);
@@ -289,19 +292,16 @@ impl<M> Ctx<'_, M> {
     /// this cycle).
     #[inline]
     pub fn room(&mut self, f: FifoId) -> usize {
-        if !self.check(f, PortOp::Push) {
-            return 0;
-        }
-        self.fifos[f.index()].room(self.now)
+        let now = self.now;
+        self.port(f, PortOp::Push).map_or(0, |q| q.room(now))
     }
 
     /// Whether output `f` would accept an item of `words` words now.
     #[inline]
     pub fn fits(&mut self, f: FifoId, words: u32) -> bool {
-        if !self.check(f, PortOp::Push) {
-            return false;
-        }
-        self.fifos[f.index()].fits(self.now, words)
+        let now = self.now;
+        self.port(f, PortOp::Push)
+            .is_some_and(|q| q.fits(now, words))
     }
 
     /// Sends a one-word `item` on output `f` ([`Ctx::push_words`]).
@@ -315,12 +315,6 @@ impl<M> Ctx<'_, M> {
     /// item back.
     #[inline]
     pub fn push_words(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
-        if !self.check(f, PortOp::Push) {
-            return Err(PushRefused {
-                item,
-                reason: RefuseReason::NotWriter,
-            });
-        }
         // One test when no observer is attached; the observed path is out of line.
         if self.obs.is_some() {
             return self.push_observed(f, item, words);
@@ -331,12 +325,18 @@ impl<M> Ctx<'_, M> {
     #[inline(always)]
     fn push_plain(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
         let now = self.now;
-        let q = &mut self.fifos[f.index()];
+        let smart = self.smart;
+        let Some(q) = self.port(f, PortOp::Push) else {
+            return Err(PushRefused {
+                item,
+                reason: RefuseReason::NotWriter,
+            });
+        };
         let ready = q.push(now, item, words)?;
         let reader = q.reader;
         *self.fifo_items += 1;
         self.pushes += 1;
-        if self.smart {
+        if smart {
             self.sched.wake(now, reader, ready);
         }
         Ok(())
@@ -922,7 +922,10 @@ impl<M, U: Unit<M>> Engine<M, U> {
         hooks: &mut Hooks<'_, M>,
     ) -> Option<bool> {
         let i = u as usize;
+        // One bounds check each for the unit and its state, held across the tick (the
+        // context borrows the FIFOs and the scheduler, disjoint fields).
         let s = &mut self.state[i];
+        let unit = &mut self.units[i];
         // Charge the cycles it slept to the outcome that put it to sleep.
         let gap = now - s.accounted;
         if gap > 0 {
@@ -952,19 +955,18 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 None
             },
         };
-        let outcome = self.units[i].tick(&mut ctx);
+        let outcome = unit.tick(&mut ctx);
         let (pops, pushes, wake, misuse) = (ctx.pops, ctx.pushes, ctx.wake, ctx.misuse);
         if OBSERVED && hooks.interest.ticks {
             if let Some(o) = hooks.obs.as_deref_mut() {
                 o.tick(now, UnitId(u), outcome);
             }
         }
-        let s = &mut self.state[i];
         if let Some((f, op)) = misuse {
             self.misuse = Some(misuse_error(now, &s.name, &self.fifos, f, op));
             return None;
         }
-        let progress = outcome == Tick::Busy || pops + pushes > 0;
+        let progress = outcome == Tick::Busy || (pops | pushes) != 0;
         s.items_in += u64::from(pops);
         s.items_out += u64::from(pushes);
         add(&mut s.counters, outcome, 1);
@@ -973,13 +975,17 @@ impl<M, U: Unit<M>> Engine<M, U> {
         s.last_outcome = outcome;
         s.ticks += 1;
         self.unit_ticks += 1;
-        let hw = self.units[i].has_work();
-        if hw != s.has_work {
-            s.has_work = hw;
-            if hw {
-                self.units_with_work += 1;
-            } else {
-                self.units_with_work -= 1;
+        // A tick without progress changed no state (the unit contract), so whether the
+        // unit has work cannot have changed either: asked only after progress.
+        if progress {
+            let hw = unit.has_work();
+            if hw != s.has_work {
+                s.has_work = hw;
+                if hw {
+                    self.units_with_work += 1;
+                } else {
+                    self.units_with_work -= 1;
+                }
             }
         }
         let pw = if progress { NEVER } else { wake };

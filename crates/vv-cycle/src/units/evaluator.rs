@@ -77,9 +77,9 @@ impl<'s, 'a> Evaluator<'s, 'a> {
         let now = ctx.now();
         let lanes = u64::from(self.p.lanes);
         let mut started = false;
+        // (A pop that finds nothing visible is the test for an arriving node.)
         while self.queue.len() < self.p.result_buffer as usize
             && self.lane_free < now.saturating_add(1).saturating_mul(lanes)
-            && ctx.available(self.input) > 0
         {
             let Some(Msg::Test { slot, mut node }) = ctx.pop(self.input) else {
                 break;

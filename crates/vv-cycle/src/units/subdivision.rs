@@ -42,6 +42,9 @@ struct Slot {
     size: u32,
     /// Words it takes in the stack (its size when it left, while at the evaluator).
     words: u32,
+    /// Whether its node needs a test (`Node::needs_test` when pushed; an untested node
+    /// does not change in the stack).
+    needs_test: bool,
     state: State,
 }
 
@@ -188,13 +191,14 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         self.stack_used += u64::from(words);
         self.max_stack_words = self.max_stack_words.max(self.stack_used);
         let k = self.stack.len();
-        let issuable = state == State::Untested && node.needs_test();
-        self.set_issuable(k, issuable);
+        let needs_test = node.needs_test();
+        self.set_issuable(k, state == State::Untested && needs_test);
         self.stack.push(Slot {
             x0: node.x0,
             y0: node.y0,
             size: node.size,
             words,
+            needs_test,
             node: Some(node),
             state,
         });
@@ -357,10 +361,14 @@ impl<'s, 'a> Subdivision<'s, 'a> {
         let Some(top) = self.stack.last() else {
             return Top::Nothing;
         };
+        // A node at the evaluator waits whatever the done tree says (asked only after).
+        if matches!(top.state, State::InFlight(_)) {
+            return Top::Nothing;
+        }
         let culled = self.tree.all_done(top.x0, top.y0, top.size);
         let result = match top.state {
             State::InFlight(_) => return Top::Nothing,
-            State::Untested if !culled && top.node.as_ref().is_some_and(|n| n.needs_test()) => {
+            State::Untested if !culled && top.needs_test && top.node.is_some() => {
                 return Top::Nothing
             }
             State::Untested => None,
@@ -471,8 +479,10 @@ impl<'s, 'a> Subdivision<'s, 'a> {
                 continue;
             }
             let slot = self.next_slot;
+            // An untested node is as it was pushed: its words are the slot's.
+            let words = self.stack[k].words;
             let node = self.stack[k].node.take().expect("untested node present");
-            let words = node.words();
+            debug_assert_eq!(words, node.words());
             match ctx.push_words(self.links.to_evaluator, Msg::Test { slot, node }, words) {
                 Ok(()) => {
                     self.stack[k].state = State::InFlight(slot);
