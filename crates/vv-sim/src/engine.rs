@@ -117,7 +117,8 @@ pub trait Unit<M> {
     fn tick(&mut self, ctx: &mut Ctx<'_, M>) -> Tick;
     /// Whether the unit holds pending work (items, outstanding requests).
     /// The run ends when no unit has work, no FIFO holds an item and no wake
-    /// request is pending.
+    /// request is pending. Asked at the start and after every tick that made
+    /// progress (a tick without progress changed no state, so not its answer).
     fn has_work(&self) -> bool;
     /// Free-form state for deadlock reports.
     fn describe(&self) -> String {
