@@ -343,6 +343,41 @@ impl<M> Ctx<'_, M> {
         Ok(())
     }
 
+    /// [`Ctx::push_words`] of the item `take` hands over, called only once the item is
+    /// accepted: a refused push is counted as such but leaves the item where it is (no
+    /// move out and back). The refusal's reason is returned.
+    #[inline]
+    pub fn push_words_with(
+        &mut self,
+        f: FifoId,
+        words: u32,
+        take: impl FnOnce() -> M,
+    ) -> Result<(), RefuseReason> {
+        if self.obs.is_some() {
+            return self.push_words(f, take(), words).map_err(|r| r.reason);
+        }
+        let now = self.now;
+        let smart = self.smart;
+        let Some(q) = self.port(f, PortOp::Push) else {
+            return Err(RefuseReason::NotWriter);
+        };
+        // The test `Fifo::push` makes first, and its count of a refusal.
+        if let Some(reason) = q.refusal(now, words.max(1)) {
+            q.refuse(now);
+            return Err(reason);
+        }
+        let Ok(ready) = q.push(now, take(), words) else {
+            unreachable!("a push that fits is accepted");
+        };
+        let reader = q.reader;
+        *self.fifo_items += 1;
+        self.pushes += 1;
+        if smart {
+            self.sched.wake(now, reader, ready);
+        }
+        Ok(())
+    }
+
     #[inline(never)]
     fn push_observed(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
         self.push_plain(f, item, words)?;

@@ -222,8 +222,9 @@ impl<M> Fifo<M> {
         self.refusal(now, words).is_none()
     }
 
+    /// Why an item of `words` words (≥ 1) would be refused at `now`, if it would.
     #[inline]
-    fn refusal(&self, now: u64, words: u32) -> Option<RefuseReason> {
+    pub fn refusal(&self, now: u64, words: u32) -> Option<RefuseReason> {
         let w = u64::from(self.spec.width);
         if self.port_free >= now.saturating_add(1).saturating_mul(w) {
             return Some(RefuseReason::WidthExhausted);

@@ -467,3 +467,83 @@ fn stage_sleeping_while_serving_matches_busy_waiting() {
     assert_eq!(naive.units, sleepy.units);
     assert_eq!(naive.outputs[0].1[0], (1 + 7 + 2, 5));
 }
+
+/// Sends `todo`, trying two one-word pushes a cycle on a link of width 1 (so the second is
+/// refused); with `with` by `Ctx::push_words_with` (the item taken only once accepted),
+/// otherwise by `Ctx::push_words` (a refused item handed back and put back).
+struct Pusher {
+    out: vv_sim::FifoId,
+    todo: std::collections::VecDeque<u64>,
+    with: bool,
+}
+
+impl Unit<u64> for Pusher {
+    fn tick(&mut self, ctx: &mut Ctx<'_, u64>) -> Tick {
+        let mut busy = false;
+        for _ in 0..2 {
+            if self.todo.is_empty() {
+                break;
+            }
+            let ok = if self.with {
+                let todo = &mut self.todo;
+                let take = || todo.pop_front().expect("front exists");
+                ctx.push_words_with(self.out, 1, take).is_ok()
+            } else {
+                let x = self.todo.pop_front().expect("front exists");
+                match ctx.push_words(self.out, x, 1) {
+                    Ok(()) => true,
+                    Err(r) => {
+                        self.todo.push_front(r.item);
+                        false
+                    }
+                }
+            };
+            if !ok {
+                break;
+            }
+            busy = true;
+        }
+        if busy {
+            Tick::Busy
+        } else if self.todo.is_empty() {
+            Tick::Idle
+        } else {
+            Tick::StalledOutput
+        }
+    }
+    fn has_work(&self) -> bool {
+        !self.todo.is_empty()
+    }
+}
+
+#[test]
+fn push_words_with_counts_refusals_like_push_words_and_takes_only_accepted_items() {
+    for mode in MODES {
+        let run = |with: bool| {
+            let mut e: Engine<u64, Box<dyn Unit<u64>>> = Engine::new(EngineConfig::with_mode(mode));
+            let f = e.add_fifo(FifoSpec::new("f", 3, 2, 1)).unwrap();
+            let p = Pusher {
+                out: f,
+                todo: (0..20).collect(),
+                with,
+            };
+            e.add_unit("pusher", Box::new(p), &[], &[f]).unwrap();
+            e.add_unit(
+                "dst",
+                Box::new(Wrap(BasicUnit::Sink(Sink::new(f)))),
+                &[f],
+                &[],
+            )
+            .unwrap();
+            e.run().unwrap();
+            e.stats()
+        };
+        let (with, plain) = (run(true), run(false));
+        assert_eq!(with, plain, "{mode:?}");
+        // Every item went over once, in order of acceptance; the second try of each cycle
+        // was refused (and left the item with the sender).
+        let f = &with.fifos[0];
+        assert_eq!((f.pushes, f.pops), (20, 20));
+        assert!(f.refused_pushes >= 20, "{mode:?}: {}", f.refused_pushes);
+    }
+}

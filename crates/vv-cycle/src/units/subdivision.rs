@@ -340,15 +340,16 @@ impl<'s, 'a> Subdivision<'s, 'a> {
     /// Leaf work out, in order. Returns (sent, refused).
     fn send_leaves(&mut self, ctx: &mut Ctx<'_, Msg>) -> (bool, bool) {
         let mut sent = false;
-        while let Some(m) = self.pending.pop_front() {
+        let out = self.links.to_texture;
+        // A refused leaf stays at the front of the buffer (taken only once accepted).
+        while let Some(m) = self.pending.front() {
             let words = m.words();
-            match ctx.push_words(self.links.to_texture, m, words) {
-                Ok(()) => sent = true,
-                Err(r) => {
-                    self.pending.push_front(r.item);
-                    return (sent, true);
-                }
+            let pending = &mut self.pending;
+            let take = || pending.pop_front().expect("front exists");
+            if ctx.push_words_with(out, words, take).is_err() {
+                return (sent, true);
             }
+            sent = true;
         }
         (sent, false)
     }
