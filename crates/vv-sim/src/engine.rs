@@ -353,9 +353,6 @@ impl<M> Ctx<'_, M> {
         words: u32,
         take: impl FnOnce() -> M,
     ) -> Result<(), RefuseReason> {
-        if self.obs.is_some() {
-            return self.push_words(f, take(), words).map_err(|r| r.reason);
-        }
         let now = self.now;
         let smart = self.smart;
         let Some(q) = self.port(f, PortOp::Push) else {
@@ -366,6 +363,11 @@ impl<M> Ctx<'_, M> {
             q.refuse(now);
             return Err(reason);
         }
+        // Accepted: only now is the item taken (an observer sees the push as any other).
+        if self.obs.is_some() {
+            return self.push_observed(f, take(), words).map_err(|r| r.reason);
+        }
+        let q = &mut self.fifos[f.index()];
         let Ok(ready) = q.push(now, take(), words) else {
             unreachable!("a push that fits is accepted");
         };
