@@ -149,7 +149,19 @@ impl Requant {
                 },
             );
         }
-        let r = match self.overflow {
+        (
+            self.overflowed(q) as i128,
+            Status {
+                overflow: true,
+                inexact,
+            },
+        )
+    }
+
+    /// A rounded value outside the result's range, saturated or wrapped per its mode.
+    #[inline(always)]
+    fn overflowed(&self, q: i64) -> i64 {
+        match self.overflow {
             Overflow::Saturate => {
                 if q < 0 {
                     self.min
@@ -164,14 +176,7 @@ impl Requant {
                     q & self.max
                 }
             }
-        };
-        (
-            r as i128,
-            Status {
-                overflow: true,
-                inexact,
-            },
-        )
+        }
     }
 
     /// The 64-bit path on a value that fits an i64, or None when the exact path must do it.
@@ -219,24 +224,8 @@ impl Requant {
                     },
                 );
             }
-            let r = match self.overflow {
-                Overflow::Saturate => {
-                    if q < 0 {
-                        self.min
-                    } else {
-                        self.max
-                    }
-                }
-                Overflow::Wrap => {
-                    if self.out.signed {
-                        (q << self.wrap) >> self.wrap
-                    } else {
-                        q & self.max
-                    }
-                }
-            };
             (
-                r as i128,
+                self.overflowed(q) as i128,
                 Status {
                     overflow: true,
                     inexact,

@@ -610,6 +610,7 @@ pub(crate) fn stratified_estimate(
 }
 
 /// What one cycle-model run gives the estimator: its cycles and each unit's busy cycles.
+#[derive(Clone)]
 struct Observed {
     cycles: u64,
     busy: BTreeMap<String, u64>,
@@ -863,6 +864,21 @@ fn estimate(
     }
 }
 
+/// One cycle-model run of the tiles `set` alone, of a frame of `n` tiles
+/// (`vv_cycle::run_tiles`).
+fn run_set(
+    setup: &vv_pipeline::functional::Setup<'_>,
+    n: usize,
+    set: impl IntoIterator<Item = usize>,
+) -> Result<Observed, Fail> {
+    let mut mask = vec![false; n];
+    for t in set {
+        mask[t] = true;
+    }
+    let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
+    Ok(observe(&run, &setup.arch))
+}
+
 /// `--sample FRACTION --seed SEED` on a prepared frame: `per_tile` is the bit-true model's
 /// work per tile (`vv_pipeline::render_per_tile`).
 pub(crate) fn sampled(
@@ -917,22 +933,14 @@ pub(crate) fn sampled(
             info,
         });
     };
-    let run_of = |tiles: &mut dyn Iterator<Item = usize>| -> Result<Observed, Fail> {
-        let mut mask = vec![false; n];
-        for t in tiles {
-            mask[t] = true;
-        }
-        let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
-        Ok(observe(&run, arch))
-    };
-    let o0 = run_of(&mut std::iter::empty())?;
+    let o0 = run_set(setup, n, [])?;
     let mut sim = o0.cycles;
     // Every drawn tile alone, then every pipeline's drawn tiles together (the union, which
     // measures how far tiles run alone do not add up: the one-off part k).
     let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
     let mut single: BTreeMap<usize, Observed> = BTreeMap::new();
     for &t in &drawn {
-        let o = run_of(&mut std::iter::once(t))?;
+        let o = run_set(setup, n, [t])?;
         sim += o.cycles;
         single.insert(t, o);
     }
@@ -947,7 +955,7 @@ pub(crate) fn sampled(
             union.push(None);
             continue;
         }
-        let o = run_of(&mut mine.into_iter())?;
+        let o = run_set(setup, n, mine)?;
         sim += o.cycles;
         union.push(Some(o));
     }
@@ -1001,16 +1009,10 @@ impl<'a> TileRuns<'a> {
         if tiles.pipes > 1 || n < 2 {
             return Ok(None);
         }
-        let run_of = |t: Option<usize>| -> Result<Observed, Fail> {
-            let mut mask = vec![false; n];
-            if let Some(t) = t {
-                mask[t] = true;
-            }
-            let run = vv_cycle::run_tiles(setup, &mask).map_err(crate::failure::sim_failure)?;
-            Ok(observe(&run, arch))
-        };
-        let o0 = run_of(None)?;
-        let alone = (0..n).map(|t| run_of(Some(t))).collect::<Result<_, _>>()?;
+        let o0 = run_set(setup, n, [])?;
+        let alone = (0..n)
+            .map(|t| run_set(setup, n, [t]))
+            .collect::<Result<_, _>>()?;
         Ok(Some(TileRuns {
             frame_x: tiles.frame_work(per_tile, arch),
             tiles,
@@ -1027,19 +1029,8 @@ impl<'a> TileRuns<'a> {
     pub(crate) fn resample(&self, fraction: f64, seed: u64) -> Option<Estimates> {
         let strata = self.tiles.draw(&self.frame_x, fraction, seed)?;
         let drawn: Vec<usize> = strata.iter().flat_map(|(_, s)| s.drawn.clone()).collect();
-        let single: BTreeMap<usize, Observed> = drawn
-            .iter()
-            .map(|&t| {
-                let o = &self.alone[t];
-                (
-                    t,
-                    Observed {
-                        cycles: o.cycles,
-                        busy: o.busy.clone(),
-                    },
-                )
-            })
-            .collect();
+        let single: BTreeMap<usize, Observed> =
+            drawn.iter().map(|&t| (t, self.alone[t].clone())).collect();
         let union = |q: &dyn Fn(&Observed) -> u64| -> u64 {
             let q0 = q(&self.o0) as f64;
             let all: f64 = self.alone.iter().map(|o| q(o) as f64 - q0).sum();

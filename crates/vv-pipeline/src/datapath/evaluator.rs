@@ -361,24 +361,20 @@ pub fn shared_a(q: &FxQuadric, halved: [bool; 3], u: &Units) -> SharedA {
     s
 }
 
-/// [`child_shared`] for a sink that only counts (`EventSink::TALLIES`): the same quadric,
-/// its ten words' counts added to `tally` instead of recorded one by one, and the range of
-/// only the four words it makes (b', c'); the shared A' words, the same in every child, go
-/// into the range once per expansion ([`record_shared_range`], for each `s` marked used).
-/// The caller hands `tally` to the sink ([`EventSink::record_tally`]); the rare updates that
-/// do not take the shared words (an overflow, other halved axes) record theirs directly.
-#[inline]
-pub fn child_tallied<S: EventSink>(
+/// The ten child words of `q` with `s` = [`shared_a`] of the same quadric: the shared A'
+/// words and b', c' at three extra fraction bits (as `child_i64` forms them), rounded; with
+/// their inexact bits (A' in bits 0..6, b' and c' above) and the child's error bound. None
+/// where [`child`] must do the update word by word: `s` was made for other halved axes, or
+/// a word of b' or c' overflows. Shared by [`child_shared`] and [`child_tallied`].
+#[inline(always)]
+fn shared_words(
     q: &FxQuadric,
-    s: &mut SharedA,
+    s: &SharedA,
     halves: [Half; 3],
     u: &Units,
-    sink: &mut S,
-    tally: &mut vv_fixed::Tally,
-) -> FxQuadric {
-    debug_assert!(S::TALLIES);
+) -> Option<([i64; 10], u32, u64)> {
     if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
-        return child(q, halves, u, sink);
+        return None;
     }
     let a = q.a;
     let qb = q.b;
@@ -398,22 +394,39 @@ pub fn child_tallied<S: EventSink>(
     }
     exact[3] = c8;
     let mut bc = [0i64; 4];
-    let Some(inexact_bc) = u.ops.child_round.apply_words(&exact, &mut bc) else {
-        return child(q, halves, u, sink);
-    };
-    s.used = true;
-    tally.add_exact(
-        10,
-        (s.inexact.count_ones() + inexact_bc.count_ones()) as u64,
-    );
-    tally.record_range(&bc);
+    let inexact_bc = u.ops.child_round.apply_words(&exact, &mut bc)?;
     let out = [
         s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
         bc[2], bc[3],
     ];
     let inexact = s.inexact | inexact_bc << 6;
     let err = q.err + (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
-    let or = bc.iter().fold(s.or, |m, &x| m | x.unsigned_abs());
+    Some((out, inexact, err))
+}
+
+/// [`child_shared`] for a sink that only counts (`EventSink::TALLIES`): the same quadric,
+/// its ten words' counts added to `tally` instead of recorded one by one, and the range of
+/// only the four words it makes (b', c'); the shared A' words, the same in every child, go
+/// into the range once per expansion ([`record_shared_range`], for each `s` marked used).
+/// The caller hands `tally` to the sink ([`EventSink::record_tally`]); the rare updates that
+/// do not take the shared words (an overflow, other halved axes) record theirs directly.
+#[inline]
+pub fn child_tallied<S: EventSink>(
+    q: &FxQuadric,
+    s: &mut SharedA,
+    halves: [Half; 3],
+    u: &Units,
+    sink: &mut S,
+    tally: &mut vv_fixed::Tally,
+) -> FxQuadric {
+    debug_assert!(S::TALLIES);
+    let Some((out, inexact, err)) = shared_words(q, s, halves, u) else {
+        return child(q, halves, u, sink);
+    };
+    s.used = true;
+    tally.add_exact(10, inexact.count_ones() as u64);
+    tally.record_range(&out[6..]);
+    let or = out[6..].iter().fold(s.or, |m, &x| m | x.unsigned_abs());
     finish_or(&out, or, q.exp, err, u, sink)
 }
 
@@ -435,39 +448,10 @@ pub fn child_shared<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> FxQuadric {
-    if !s.ok || s.halved != halves.map(|h| h != Half::Keep) {
-        return child(q, halves, u, sink);
-    }
-    let a = q.a;
-    let qb = q.b;
-    let full = [[a[0], a[3], a[4]], [a[3], a[1], a[5]], [a[4], a[5], a[2]]];
-    let two_sigma = halves.map(|h| match h {
-        Half::Keep => 0i64,
-        Half::Lower => -1,
-        Half::Upper => 1,
-    });
-    let sh = s.halved.map(|h| h as u32);
-    // b' and c' at three extra fraction bits, as `child_i64` forms them.
-    let mut exact = [0i64; 4];
-    let mut c8 = q.c * 8;
-    for j in 0..3 {
-        let t = full[j][0] * two_sigma[0] + full[j][1] * two_sigma[1] + full[j][2] * two_sigma[2];
-        exact[j] = ((t + qb[j]) * 8) >> sh[j];
-        c8 += two_sigma[j] * 2 * (t + 2 * qb[j]);
-    }
-    exact[3] = c8;
-    let mut bc = [0i64; 4];
-    let Some(inexact_bc) = u.ops.child_round.apply_words(&exact, &mut bc) else {
-        // A word overflows: the whole update word by word, as `child` counts it.
+    let Some((out, inexact, err)) = shared_words(q, s, halves, u) else {
         return child(q, halves, u, sink);
     };
-    let out = [
-        s.words[0], s.words[1], s.words[2], s.words[3], s.words[4], s.words[5], bc[0], bc[1],
-        bc[2], bc[3],
-    ];
-    let inexact = s.inexact | inexact_bc << 6;
     sink.record_words(u.coeff.id, &out, inexact, u.coeff.fmt.overflow);
-    let err = q.err + (inexact.count_ones() + (inexact & 0b11_1000).count_ones()) as u64;
     finish_i64(&out, q.exp, err, u, sink)
 }
 
