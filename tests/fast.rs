@@ -28,6 +28,10 @@ fn figure4() -> String {
 }
 
 fn run(out: &Path, extra: &[&str]) -> std::process::Output {
+    run_sized(out, "64", extra)
+}
+
+fn run_sized(out: &Path, size: &str, extra: &[&str]) -> std::process::Output {
     let scene = figure4();
     let out = out.display().to_string();
     let mut args = vec![
@@ -35,9 +39,9 @@ fn run(out: &Path, extra: &[&str]) -> std::process::Output {
         "--scene",
         &scene,
         "--width",
-        "64",
+        size,
         "--height",
-        "64",
+        size,
         "--no-truth",
         "--quiet",
         "--out",
@@ -109,12 +113,20 @@ fn bound_and_sample_say_they_are_estimates_and_bracket_the_truth() {
     assert!(f(&s["sample"]["degrees_of_freedom"]) >= 1.0);
     for (name, u) in s["units"].as_object().unwrap() {
         let b = &u["busy"];
+        if name == "memory" {
+            // Texel fills and frame-buffer tiles depend on state the tiles share: no interval.
+            assert!(b["low"].is_null() && b["high"].is_null(), "{name}: {u}");
+            assert!(u["no_interval"].as_str().unwrap().contains("tile"), "{u}");
+            continue;
+        }
+        assert!(u.get("no_interval").is_none(), "{name}: {u}");
         assert!(
             f(&b["low"]) <= f(&b["estimate"]) && f(&b["estimate"]) <= f(&b["high"]),
             "{name}: {b}"
         );
     }
     let md = std::fs::read_to_string(d.join("s1/report.md")).unwrap();
+    assert!(md.contains("memory: no interval: "), "{md}");
     assert!(
         md.contains("low (95 %)") && md.contains("estimate: sample"),
         "{md}"
@@ -142,6 +154,37 @@ fn bound_and_sample_say_they_are_estimates_and_bracket_the_truth() {
         f(&a["units"]["p0.evaluator"]["busy"]["estimate"]),
         f(&full["units"]["p0.evaluator"]["busy"])
     );
+}
+
+/// A pipeline that owns more tiles than its accumulator's tile buffer holds evicts and reads
+/// tiles back in the frame, never in a tile's own run: its accumulator gets no interval; with
+/// a buffer that holds every tile it does.
+#[test]
+fn an_accumulator_that_evicts_tiles_gets_no_interval() {
+    let d = tmpdir("fast-evicts");
+    let accumulator = |out: &str, extra: &[&str]| {
+        let mut a = vec!["--sample", "0.3", "--seed", "1"];
+        a.extend_from_slice(extra);
+        let o = run_sized(&d.join(out), "80", &a);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        json(&d.join(out).join("report.json"))["units"]["p0.accumulator"].clone()
+    };
+    // 80² in 16-pixel tiles: 25 tiles, a 16-tile buffer.
+    let u = accumulator("small", &[]);
+    assert!(
+        u["busy"]["low"].is_null() && u["busy"]["high"].is_null(),
+        "{u}"
+    );
+    assert!(
+        u["no_interval"].as_str().unwrap().contains("tile buffer"),
+        "{u}"
+    );
+    let u = accumulator(
+        "big",
+        &["--set", "cycle.units.accumulator.tile_buffer_tiles=25"],
+    );
+    assert!(u.get("no_interval").is_none(), "{u}");
+    assert!(f(&u["busy"]["low"]) <= f(&u["busy"]["high"]), "{u}");
 }
 
 #[test]

@@ -28,7 +28,10 @@
 //! (Σ y_t − y(S) = (m − 1)·k); the estimate is their mean and the interval spans both. The
 //! same for every unit's busy cycles, each with its own auxiliary work (the unit's per-tile
 //! bound, its pipeline's tiles only). With several pipelines the frame is the slowest
-//! pipeline's estimate, each at 1 − 0.05 ÷ P (Bonferroni).
+//! pipeline's estimate, each at 1 − 0.05 ÷ P (Bonferroni). A unit whose cost depends on
+//! state the frame's tiles share (the memory; an accumulator whose tile buffer is smaller
+//! than its pipeline's tiles) gets its estimate without an interval ([`shared_state`]):
+//! tiles run alone never build that state up, so no sample of them can bound the error.
 
 use crate::estimate::{unit_bounds, BoundEstimate};
 use crate::io::write_atomic;
@@ -157,6 +160,47 @@ impl Interval {
 pub(crate) struct UnitEstimate {
     /// Cycles the unit's datapath held work.
     pub(crate) busy: Interval,
+    /// Why a sampled run gives `busy` no interval (`low`, `high` null), when it gives none:
+    /// the unit's cost depends on on-chip state that the frame's tiles share, which tiles run
+    /// alone do not see ([`shared_state`]). The estimate is then the extrapolation of tiles
+    /// run alone, not a figure with a known error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) no_interval: Option<&'static str>,
+}
+
+/// Why unit `name`'s busy cycles cannot be estimated from tiles run alone, if they cannot:
+/// its cost depends on state kept across tiles that a run of a few tiles does not build up.
+/// - `memory`: its traffic is texel line fills (a texture unit's cache, warm in the frame
+///   from neighbouring tiles, cold in a tile's own run) and frame-buffer tiles (written back
+///   and read again once more tiles are touched than the tile buffer holds). Validation at
+///   256² (docs/PERFORMANCE.md, "Fast modes"): its intervals held in 19 % of trials, its
+///   estimate 60–70 % off either way.
+/// - a pipeline's `accumulator` when the pipeline owns more tiles than its tile buffer holds:
+///   in the frame it waits on tiles evicted and read back, alone never (estimates 5–8 % low,
+///   intervals held in 92 %).
+///
+/// The texture unit's texel cache is shared across tiles too, but its intervals held in
+/// 98.6 % of the same trials (its estimate is up to 13 % high, inside the interval), so it
+/// keeps them.
+fn shared_state(name: &str, arch: &ArchConfig, tiles: &Tiles) -> Option<&'static str> {
+    let (pipe, kind) = match name.split_once('.') {
+        Some((p, k)) => (p.strip_prefix('p').and_then(|n| n.parse::<u32>().ok()), k),
+        None => (None, name),
+    };
+    match kind {
+        "memory" => Some(
+            "memory traffic (texel line fills, frame-buffer tiles) depends on cache and tile-buffer state the frame's tiles share, which tiles run alone do not see",
+        ),
+        "accumulator" => {
+            let own = (0..tiles.n)
+                .filter(|&t| pipe.is_none_or(|p| tiles.pipe_of(t) == p))
+                .count();
+            (own > arch.cycle.units.accumulator.tile_buffer_tiles as usize).then_some(
+                "the pipeline owns more tiles than its tile buffer holds: in the frame the accumulator waits on tiles evicted and read back, in a tile's own run never",
+            )
+        }
+        _ => None,
+    }
 }
 
 /// The sample of `--sample` (docs/REPORTS.md).
@@ -851,10 +895,14 @@ fn estimate(
     };
     let mut units = BTreeMap::new();
     for k in o0.busy.keys() {
-        let (busy, _, _) = figure(Some(k), unit_pipe(k), 0.05, &|o| {
+        let (mut busy, _, _) = figure(Some(k), unit_pipe(k), 0.05, &|o| {
             o.busy.get(k).copied().unwrap_or(0)
         });
-        units.insert(k.clone(), UnitEstimate { busy });
+        let no_interval = shared_state(k, arch, tiles);
+        if no_interval.is_some() {
+            (busy.low, busy.high) = (None, None);
+        }
+        units.insert(k.clone(), UnitEstimate { busy, no_interval });
     }
     Estimates {
         cycles,
@@ -923,6 +971,7 @@ pub(crate) fn sampled(
                     k,
                     UnitEstimate {
                         busy: Interval::exact(b as f64),
+                        no_interval: None,
                     },
                 )
             })
@@ -1143,11 +1192,22 @@ pub(crate) fn run_fast(
                 high: None,
             };
             if *kind == "setup" {
-                r.units.insert("setup".into(), UnitEstimate { busy: open });
+                r.units.insert(
+                    "setup".into(),
+                    UnitEstimate {
+                        busy: open,
+                        no_interval: None,
+                    },
+                );
             } else {
                 for p in 0..c.pipelines {
-                    r.units
-                        .insert(format!("p{p}.{kind}"), UnitEstimate { busy: open });
+                    r.units.insert(
+                        format!("p{p}.{kind}"),
+                        UnitEstimate {
+                            busy: open,
+                            no_interval: None,
+                        },
+                    );
                 }
             }
         }
@@ -1261,6 +1321,11 @@ pub(crate) fn markdown(r: &FastReport) -> String {
             opt(u.busy.low),
             opt(u.busy.high)
         );
+    }
+    for (k, u) in &r.units {
+        if let Some(why) = u.no_interval {
+            let _ = writeln!(m, "\n{k}: no interval: {why}.");
+        }
     }
     let _ = writeln!(
         m,
