@@ -132,10 +132,12 @@ macro_rules! each {
 }
 
 impl Unit<Msg> for Hw<'_, '_> {
+    #[inline]
     fn tick(&mut self, ctx: &mut vv_sim::Ctx<'_, Msg>) -> vv_sim::Tick {
         each!(self, u => u.tick(ctx))
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         each!(self, u => u.has_work())
     }

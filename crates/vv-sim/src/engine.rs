@@ -190,13 +190,15 @@ impl Sched {
 pub struct Ctx<'a, M> {
     now: u64,
     unit: u32,
-    smart: bool,
     fifos: &'a mut [Fifo<M>],
     sched: &'a mut Sched,
     fifo_items: &'a mut u64,
     wake: u64,
     pops: u32,
     pushes: u32,
+    /// A push of this tick was refused (the engine then charges the refusal to the cycles
+    /// the unit sleeps after it).
+    refused: bool,
     misuse: Option<(u32, PortOp)>,
     /// The observer of pushes and pops, if one asked for them.
     obs: Option<&'a mut dyn Observer<M>>,
@@ -263,15 +265,13 @@ impl<M> Ctx<'_, M> {
     #[inline(always)]
     fn pop_plain(&mut self, f: FifoId) -> Option<M> {
         let now = self.now;
-        let smart = self.smart;
         let q = self.port(f, PortOp::Pop)?;
         let item = q.pop(now)?;
         let writer = q.writer;
         *self.fifo_items -= 1;
         self.pops += 1;
-        if smart {
-            self.sched.wake(now, writer, now + 1);
-        }
+        // (In naive mode every unit stays scheduled at cycle 0, so this wakes nobody.)
+        self.sched.wake(now, writer, now + 1);
         Some(item)
     }
 
@@ -326,20 +326,23 @@ impl<M> Ctx<'_, M> {
     #[inline(always)]
     fn push_plain(&mut self, f: FifoId, item: M, words: u32) -> Result<(), PushRefused<M>> {
         let now = self.now;
-        let smart = self.smart;
         let Some(q) = self.port(f, PortOp::Push) else {
             return Err(PushRefused {
                 item,
                 reason: RefuseReason::NotWriter,
             });
         };
-        let ready = q.push(now, item, words)?;
+        let ready = match q.push(now, item, words) {
+            Ok(r) => r,
+            Err(r) => {
+                self.refused = true;
+                return Err(r);
+            }
+        };
         let reader = q.reader;
         *self.fifo_items += 1;
         self.pushes += 1;
-        if smart {
-            self.sched.wake(now, reader, ready);
-        }
+        self.sched.wake(now, reader, ready);
         Ok(())
     }
 
@@ -354,13 +357,13 @@ impl<M> Ctx<'_, M> {
         take: impl FnOnce() -> M,
     ) -> Result<(), RefuseReason> {
         let now = self.now;
-        let smart = self.smart;
         let Some(q) = self.port(f, PortOp::Push) else {
             return Err(RefuseReason::NotWriter);
         };
         // The test `Fifo::push` makes first, and its count of a refusal.
         if let Some(reason) = q.refusal(now, words.max(1)) {
             q.refuse(now);
+            self.refused = true;
             return Err(reason);
         }
         // Accepted: only now is the item taken (an observer sees the push as any other).
@@ -374,9 +377,7 @@ impl<M> Ctx<'_, M> {
         let reader = q.reader;
         *self.fifo_items += 1;
         self.pushes += 1;
-        if smart {
-            self.sched.wake(now, reader, ready);
-        }
+        self.sched.wake(now, reader, ready);
         Ok(())
     }
 
@@ -414,6 +415,10 @@ struct UnitState {
     outputs: Vec<u32>,
     last_tick: u64,
     last_outcome: Tick,
+    /// A push of its last tick was refused (only then can an output's refusals of that
+    /// cycle repeat over the cycles it sleeps).
+    #[serde(default)]
+    refused_last: bool,
     /// Cycles `< accounted` are in `counters`.
     accounted: u64,
     has_work: bool,
@@ -572,6 +577,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
             outputs: outputs.iter().map(|f| f.0).collect(),
             last_tick: NEVER,
             last_outcome: Tick::Idle,
+            refused_last: false,
             accounted: 0,
             has_work: false,
             pending_wake: NEVER,
@@ -969,23 +975,25 @@ impl<M, U: Unit<M>> Engine<M, U> {
         if gap > 0 {
             add(&mut s.counters, s.last_outcome, gap);
             s.asleep += gap;
-            for &f in &s.outputs {
-                let q = &mut self.fifos[f as usize];
-                if q.refused_cycle == s.last_tick {
-                    q.refused += gap * u64::from(q.refused_in_cycle);
+            if s.refused_last {
+                for &f in &s.outputs {
+                    let q = &mut self.fifos[f as usize];
+                    if q.refused_cycle == s.last_tick {
+                        q.refused += gap * u64::from(q.refused_in_cycle);
+                    }
                 }
             }
         }
         let mut ctx = Ctx {
             now,
             unit: u,
-            smart,
             fifos: &mut self.fifos,
             sched: &mut self.sched,
             fifo_items: &mut self.fifo_items,
             wake: NEVER,
             pops: 0,
             pushes: 0,
+            refused: false,
             misuse: None,
             obs: if OBSERVED && hooks.interest.links {
                 hooks.obs.as_deref_mut().map(|o| o as &mut dyn Observer<M>)
@@ -995,6 +1003,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
         };
         let outcome = unit.tick(&mut ctx);
         let (pops, pushes, wake, misuse) = (ctx.pops, ctx.pushes, ctx.wake, ctx.misuse);
+        let refused = ctx.refused;
         if OBSERVED && hooks.interest.ticks {
             if let Some(o) = hooks.obs.as_deref_mut() {
                 o.tick(now, UnitId(u), outcome);
@@ -1011,6 +1020,7 @@ impl<M, U: Unit<M>> Engine<M, U> {
         s.accounted = now + 1;
         s.last_tick = now;
         s.last_outcome = outcome;
+        s.refused_last = refused;
         s.ticks += 1;
         self.unit_ticks += 1;
         // A tick without progress changed no state (the unit contract), so whether the

@@ -477,6 +477,7 @@ impl Unit<Msg> for Accumulator<'_, '_> {
         outcome(took || resolving, in_flight, stalled, finished)
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.outgoing.is_empty() || !self.resolved
     }

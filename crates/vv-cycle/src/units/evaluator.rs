@@ -125,6 +125,7 @@ impl Unit<Msg> for Evaluator<'_, '_> {
         outcome(started, next.is_some() || lanes_busy, stalled, false)
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.queue.is_empty()
     }

@@ -155,6 +155,7 @@ impl Unit<Msg> for Memory {
         outcome(took, last.is_some(), refused, false)
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         self.in_flight > 0
     }

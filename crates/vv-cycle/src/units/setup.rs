@@ -165,6 +165,7 @@ impl Unit<Msg> for SetupUnit<'_, '_> {
         outcome(dispatched, self.dispatch_free > now, refused, self.done())
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.done()
     }

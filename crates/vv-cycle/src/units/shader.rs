@@ -110,6 +110,7 @@ impl Unit<Msg> for Shader<'_, '_> {
         outcome(started, in_flight, stalled, false)
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.queue.is_empty()
     }

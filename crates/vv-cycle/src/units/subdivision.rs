@@ -569,6 +569,7 @@ impl Unit<Msg> for Subdivision<'_, '_> {
         )
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.eof_sent
     }

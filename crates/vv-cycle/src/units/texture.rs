@@ -358,6 +358,7 @@ impl Unit<Msg> for TextureUnit<'_, '_> {
         outcome(started, in_flight, out_refused || req_refused, false)
     }
 
+    #[inline]
     fn has_work(&self) -> bool {
         !self.queue.is_empty() || !self.backlog.is_empty() || !self.filling.is_empty()
     }
