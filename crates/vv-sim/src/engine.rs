@@ -916,9 +916,10 @@ impl<M, U: Unit<M>> Engine<M, U> {
         now: u64,
         hooks: &mut Hooks<'_, M>,
     ) -> Result<bool, SimError> {
-        let mut current = std::mem::take(&mut self.current);
-        current.clear();
-        std::mem::swap(&mut current, &mut self.sched.next);
+        // The list filled last cycle for this one changes places with the list this cycle's
+        // ticks fill for the next (two swapped vectors, neither reallocated).
+        std::mem::swap(&mut self.current, &mut self.sched.next);
+        self.sched.next.clear();
         // `current` now holds the units scheduled for now + those from the
         // heap; filter duplicates and stale entries.
         while let Some(ev) = self.sched.heap.peek() {
@@ -928,12 +929,15 @@ impl<M, U: Unit<M>> Engine<M, U> {
             let ev = *ev;
             self.sched.heap.pop();
             if ev.cycle == now {
-                current.push(ev.unit);
+                self.current.push(ev.unit);
             }
         }
         let mut progress = false;
         let mut ok = true;
-        for &u in &current {
+        // By index: the ticks push onto `sched.next`, never onto `current`.
+        let mut k = 0;
+        while let Some(&u) = self.current.get(k) {
+            k += 1;
             let s = &mut self.state[u as usize];
             if self.sched.scheduled[u as usize] != now || s.listed == now {
                 continue;
@@ -947,7 +951,6 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 }
             }
         }
-        self.current = current;
         if ok {
             Ok(progress)
         } else {
