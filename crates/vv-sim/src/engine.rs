@@ -1053,21 +1053,31 @@ impl<M, U: Unit<M>> Engine<M, U> {
                 self.sched.scheduled[i] = now + 1;
                 self.sched.next.push(u);
             } else {
+                // The earliest cycle something it observes changes. No candidate is before
+                // the next cycle, so the scan stops at one that is the next cycle.
+                let soon = now + 1;
                 let mut at = pw;
-                for &f in &s.inputs {
-                    if let Some(a) = self.fifos[f as usize].next_arrival(now) {
-                        at = at.min(a);
+                'scan: {
+                    if at == soon {
+                        break 'scan;
                     }
-                }
-                for &f in &s.outputs {
-                    let q = &self.fifos[f as usize];
-                    if q.pop_cycle == now {
-                        at = at.min(now + 1);
+                    for &f in &s.outputs {
+                        let q = &self.fifos[f as usize];
+                        // Room freed this cycle is seen by the writer from the next.
+                        if q.pop_cycle == now {
+                            at = soon;
+                            break 'scan;
+                        }
+                        // A write port still busy with a long item frees up later.
+                        let free = q.port_free_cycle();
+                        if free > now {
+                            at = at.min(free);
+                        }
                     }
-                    // A write port still busy with a long item frees up later.
-                    let free = q.port_free_cycle();
-                    if free > now {
-                        at = at.min(free);
+                    for &f in &s.inputs {
+                        if let Some(a) = self.fifos[f as usize].next_arrival(now) {
+                            at = at.min(a);
+                        }
                     }
                 }
                 self.sched.scheduled[i] = NEVER;
