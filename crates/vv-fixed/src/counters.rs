@@ -211,6 +211,29 @@ impl Tally {
         self.range.record_words(raws);
     }
 
+    /// Adds `n` results summed elsewhere (`kern::Words`): `overflows` and `inexact` of them
+    /// overflowed and inexact, their words' largest magnitude, smallest non-zero magnitude
+    /// minus one (wrapping: `u64::MAX` when none) and the OR of their magnitudes.
+    #[inline(always)]
+    pub fn add_parts(
+        &mut self,
+        n: u64,
+        overflows: u64,
+        inexact: u64,
+        max_abs: u64,
+        min_nonzero_m1: u64,
+        or_bits: u64,
+    ) {
+        self.ops += n;
+        self.overflows += overflows;
+        self.inexact += inexact;
+        self.range.merge(&DpRange {
+            max_abs_raw: max_abs,
+            min_nonzero_m1,
+            or_bits,
+        });
+    }
+
     /// The counters these results add on a datapath whose overflow mode is `mode`.
     pub fn counters(&self, mode: Overflow) -> DpCounters {
         let (saturations, wraps) = match mode {

@@ -14,6 +14,8 @@
 //!   angles) with a configurable iteration count and a stated error bound.
 //! * [`prep`] — the same operations prepared once per operation site at setup
 //!   (formats fixed, the 64-bit path chosen then), for the datapaths' hot loops.
+//! * [`kern`] — `i64` kernels of the per-item datapath (rounding without a shift variant,
+//!   results tallied in registers), prepared once per site at setup.
 //! * [`lut`] — reciprocal, 1/√x, log2 and exp2 function units built from lookup
 //!   tables the way hardware builds them, with measured worst-case errors.
 //!
@@ -50,6 +52,7 @@ pub mod cordic;
 mod counters;
 mod format;
 mod fx;
+pub mod kern;
 pub mod lut;
 pub mod prep;
 mod wide;

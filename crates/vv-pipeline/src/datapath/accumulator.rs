@@ -13,6 +13,7 @@
 //! no depth and puts the reciprocal's input in (0, 1].
 
 use super::{counted, quant, Batch, Units};
+use vv_fixed::kern::{Round, Words};
 use vv_fixed::lut::FunctionUnit;
 use vv_fixed::{arith, EventSink, QFormat};
 use vv_scene::Camera;
@@ -158,6 +159,96 @@ impl Pixel {
     }
 }
 
+/// The word `v` of an unsigned format whose largest word is `max`, as an `i64` (None when `v`
+/// is not one: the caller then takes its prepared operations).
+#[inline(always)]
+pub(crate) fn word64(v: i128, max: i64) -> Option<i64> {
+    (v as u128 <= max as u128).then_some(v as i64)
+}
+
+/// The largest word of an unsigned format of at most 62 bits (None otherwise).
+pub(crate) fn unsigned_max(f: &QFormat) -> Option<i64> {
+    (!f.signed && f.total_bits <= 62).then(|| f.max_raw() as i64)
+}
+
+/// Front-to-back blending on `i64` words, prepared from the transparency, opacity and colour
+/// formats (`Ops::opacity_p`, `opacity_w`, `colour_w`, `colour_add`, `t_mul`) when they are
+/// unsigned, round by a right shift and every product of two words fits an `i64`: what those
+/// operations return on words of their formats. The six colour words are tallied in
+/// registers (for a sink that keeps only tallies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Blend64 {
+    p: Round,
+    w: Round,
+    cw: Round,
+    cadd: Round,
+    tm: Round,
+    one: i64,
+    tmax: i64,
+    cmax: i64,
+}
+
+impl Blend64 {
+    pub fn new(t: &QFormat, op: &QFormat, c: &QFormat) -> Option<Blend64> {
+        let (tmax, omax, cmax) = (unsigned_max(t)?, unsigned_max(op)?, unsigned_max(c)?);
+        let bits = |m: i64| 64 - m.leading_zeros();
+        let narrow = bits(cmax) + bits(omax) <= 62 && bits(omax) + bits(tmax) <= 62
+            && 2 * bits(tmax) <= 62 && t.frac_bits >= 0 && t.frac_bits < 62;
+        narrow.then_some(())?;
+        Some(Blend64 {
+            p: Round::add(t, t, op)?,
+            w: Round::mul(op, t, op)?,
+            cw: Round::mul(c, op, c)?,
+            cadd: Round::add(c, c, c)?,
+            tm: Round::mul(t, t, t)?,
+            one: 1i64 << t.frac_bits,
+            tmax,
+            cmax,
+        })
+    }
+
+    /// [`accumulate`] on words of the formats; false (nothing counted) when an input is not.
+    #[inline(always)]
+    fn run<S: EventSink>(
+        &self,
+        px: &mut Pixel,
+        colour: [i128; 3],
+        tseg: i128,
+        u: &Units,
+        sink: &mut S,
+    ) -> bool {
+        let (Some(ts), Some(pt)) = (word64(tseg, self.tmax), word64(px.t, self.tmax)) else {
+            return false;
+        };
+        let mut cw = [0; 3];
+        let mut pc = [0; 3];
+        for k in 0..3 {
+            let (Some(a), Some(b)) = (word64(colour[k], self.cmax), word64(px.c[k], self.cmax))
+            else {
+                return false;
+            };
+            (cw[k], pc[k]) = (a, b);
+        }
+        let (p, st) = self.p.apply(self.one - ts);
+        u.opacity.count(p as i128, st, sink);
+        let (w, st) = self.w.apply(p * pt);
+        u.opacity.count(w as i128, st, sink);
+        let mut n = Words::default();
+        for k in 0..3 {
+            let (add, st) = self.cw.apply(cw[k] * w);
+            n.add(add, st);
+            let (c, st) = self.cadd.apply(pc[k] + add);
+            n.add(c, st);
+            px.c[k] = c as i128;
+        }
+        sink.record_tally(u.colour.id, &n.tally(), u.colour.fmt.overflow);
+        let (t, st) = self.tm.apply(pt * ts);
+        u.transparency.count(t as i128, st, sink);
+        px.t = t.min(pt) as i128;
+        true
+    }
+}
+
 /// Front-to-back blending of a segment with transparency `tseg` and colour `colour` (raw
 /// colour words): P = 1 − tseg, C += colour·(P·T), T *= tseg.
 pub fn accumulate<S: EventSink>(
@@ -167,6 +258,13 @@ pub fn accumulate<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) {
+    if S::TALLIES {
+        if let Some(b) = &u.ops.blend64 {
+            if b.run(px, colour, tseg, u, sink) {
+                return;
+            }
+        }
+    }
     let o = &u.ops;
     let p = counted(
         &u.opacity,
@@ -234,11 +332,85 @@ pub fn colour<S: EventSink>(c: [f64; 3], u: &Units, sink: &mut S) -> [i128; 3] {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::arch::ArchConfig;
     use proptest::prelude::*;
     use vv_fixed::DatapathRegistry;
+
+    /// The architectures the `i64` kernels are checked on: the shipped ones and narrow words
+    /// that round every way and saturate or wrap, so that the blend and the mix overflow.
+    pub(crate) fn kernel_archs() -> Vec<ArchConfig> {
+        use vv_fixed::{Overflow, Rounding};
+        let mut archs: Vec<_> = ["baseline", "narrow", "wide", "lean", "minimal"]
+            .iter()
+            .map(|n| {
+                let p = format!("{}/../../configs/arch/{n}.ron", env!("CARGO_MANIFEST_DIR"));
+                ArchConfig::load(std::path::Path::new(&p)).unwrap()
+            })
+            .collect();
+        for (r, o) in [
+            (Rounding::HalfUp, Overflow::Saturate),
+            (Rounding::HalfEven, Overflow::Wrap),
+            (Rounding::Truncate, Overflow::Wrap),
+        ] {
+            let mut a = ArchConfig::narrow();
+            let d = &mut a.datapath;
+            let f = |t, fr| QFormat::unsigned(t, fr).with_rounding(r).with_overflow(o);
+            (d.transparency, d.opacity, d.colour) = (f(6, 5), f(5, 5), f(6, 4));
+            (d.extinction, d.wcolour, d.sigma_recip) = (f(7, 3), f(7, 3), f(8, 4));
+            archs.push(a);
+        }
+        archs
+    }
+
+    /// A word of `f` most of the time; 0, the largest word, or a value outside it otherwise.
+    pub(crate) fn pick(f: &QFormat, h: u64) -> i128 {
+        let max = f.max_raw();
+        match h % 16 {
+            0 => 0,
+            1 => max,
+            2 => max + 1 + (h >> 8) as i128 % 1000,
+            3 => -1 - (h >> 8) as i128 % 1000,
+            _ => (h >> 4) as i128 % (max + 1),
+        }
+    }
+
+    /// Blending on `i64` words ([`Blend64`]) leaves a registry as the prepared operations do
+    /// and gives their pixel, on words of the formats, at the edges, past them (the prepared
+    /// operations then run) and on narrow words that overflow every way.
+    #[test]
+    fn i64_blend_is_the_prepared_blend() {
+        let mut overflows = 0;
+        for arch in kernel_archs() {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            assert!(fast.ops.blend64.is_some());
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            slow.ops.blend64 = None;
+            let (tf, cf) = (fast.transparency.fmt, fast.colour.fmt);
+            for i in 0..4000u64 {
+                let h = |k: u64| {
+                    let mut z = (i * 7 + k).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                    z ^ (z >> 31)
+                };
+                let px = Pixel {
+                    t: pick(&tf, h(1)),
+                    c: [pick(&cf, h(2)), pick(&cf, h(3)), pick(&cf, h(4))],
+                };
+                let colour = [pick(&cf, h(5)), pick(&cf, h(6)), pick(&cf, h(7))];
+                let tseg = pick(&tf, h(8));
+                let (mut a, mut b) = (px, px);
+                accumulate(&mut a, colour, tseg, &fast, &mut ra);
+                accumulate(&mut b, colour, tseg, &slow, &mut rb);
+                assert_eq!(a, b, "{px:?} {colour:?} {tseg}");
+            }
+            assert_eq!(ra, rb);
+            overflows += ra.iter().map(|(_, _, c)| c.overflows).sum::<u64>();
+        }
+        assert!(overflows > 0);
+    }
 
     proptest! {
         /// T never increases and stays in [0, 1]; C stays within [0, (1 − T)·max colour]

@@ -118,6 +118,9 @@ pub struct Ops {
     pub pos_half: Mul,
     pub pos_add: Add,
     pub pos_depth: Mul,
+    /// The same and the coordinate's (t + 1)/2 on `i64` words (`texture::Pos64`); None:
+    /// address generation runs on the prepared operations.
+    pub pos64: Option<texture::Pos64>,
     /// (t + 1)/2 into the texcoord word.
     pub coord: Requant,
     /// LOD: log2 + log2, log2 → lod.
@@ -134,6 +137,9 @@ pub struct Ops {
     /// weight formats are narrow enough that no operand or product can leave an `i64`
     /// (`texture::Lerp64`); None: the filter runs on the three operations above.
     pub lerp64: Option<texture::Lerp64>,
+    /// The same filter on unsigned texel and weight words, tallied in registers
+    /// (`texture::FilterU`); None: [`Ops::lerp64`] (or the prepared operations) filter.
+    pub filter_u: Option<texture::FilterU>,
     /// Medium: (R+G+B) × ⅓ → opac, 1 − opac, density × opac → extinction,
     /// colour × texel → colour.
     pub opac_mean: Mul,
@@ -164,6 +170,13 @@ pub struct Ops {
     pub colour_add: Add,
     pub t_mul: Mul,
     pub colour_t: Mul,
+    /// The accumulator's blending on `i64` words (`accumulator::Blend64`); None: on the
+    /// operations above.
+    pub blend64: Option<accumulator::Blend64>,
+    /// The mix of media on `i64` words (`texture::Mix64`); None: on the operations above.
+    pub mix64: Option<texture::Mix64>,
+    /// A textured medium on `i64` words (`texture::Medium64`); None: on the operations above.
+    pub medium64: Option<texture::Medium64>,
 }
 
 impl Ops {
@@ -183,6 +196,7 @@ impl Ops {
             pos_half: Mul::new(&QFormat::signed(40, 1), &c.texpos, &c.texpos),
             pos_add: Add::new(&c.texpos, &c.texpos, &c.texpos),
             pos_depth: Mul::new(&c.depth, &c.texpos, &c.texpos),
+            pos64: texture::Pos64::new(&c.texpos, &c.depth, &c.texcoord),
             coord: scaled_op(c.texpos.frac_bits as i32 + 1, &c.texcoord),
             lod_add: Add::new(&c.log2, &c.log2, &c.log2),
             lod_req: Requant::requantise(&c.log2, &c.lod),
@@ -192,6 +206,7 @@ impl Ops {
             lerp_mul: Mul::new(&c.texel, &c.weight, &c.texel),
             lerp_add: Add::new(&c.texel, &c.texel, &c.texel),
             lerp64: texture::Lerp64::new(&c.texel, &c.weight),
+            filter_u: texture::FilterU::new(&c.texcoord, &c.texel, &c.weight),
             opac_mean: Mul::new(&sum_fmt, &c.opac, &c.opac),
             opac_sub: Add::new(&c.opac, &c.opac, &c.opac),
             medium_sigma: Mul::new(&c.extinction, &c.opac, &c.extinction),
@@ -215,6 +230,9 @@ impl Ops {
             colour_add: Add::new(&c.colour, &c.colour, &c.colour),
             t_mul: Mul::new(&c.transparency, &c.transparency, &c.transparency),
             colour_t: Mul::new(&c.colour, &c.transparency, &c.colour),
+            blend64: accumulator::Blend64::new(&c.transparency, &c.opacity, &c.colour),
+            mix64: texture::Mix64::new(&c.extinction, &c.colour, &c.wcolour, &c.sigma_recip),
+            medium64: None,
         }
     }
 }
@@ -287,7 +305,16 @@ impl Units {
             spec_exp2_unit: Exp2::new(cfg.exp2_lut, cfg.spec_log, cfg.normal)?,
             third: constant(1.0 / 3.0, &cfg.opac),
             inv_ln2: constant(std::f64::consts::LOG2_E, &cfg.sigma),
-            ops: Ops::new(cfg),
+            ops: Ops {
+                medium64: texture::Medium64::new(
+                    &cfg.texel,
+                    &cfg.opac,
+                    &cfg.extinction,
+                    &cfg.colour,
+                    constant(1.0 / 3.0, &cfg.opac),
+                ),
+                ..Ops::new(cfg)
+            },
         })
     }
 }

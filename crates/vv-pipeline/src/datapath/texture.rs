@@ -21,6 +21,7 @@
 use super::{counted, quant, Batch, Units};
 use glam::DVec3;
 use vv_fixed::cordic::Register;
+use vv_fixed::kern::{Round, Words};
 use vv_fixed::lut::FunctionUnit;
 use vv_fixed::prep::Requant;
 use vv_fixed::{arith, EventSink, QFormat, Status, Tally};
@@ -38,6 +39,8 @@ pub struct TexSetup {
     pub ry: [i128; 3],
     /// bias − log2(texel size in world units) (log2 word).
     pub lod_offset: i128,
+    /// eye, r₀, r_x, r_y as `i64` words for [`Pos64`] (None when a word does not fit one).
+    pub words64: Option<[[i64; 3]; 4]>,
 }
 
 /// The world-space direction of the ray through screen point (sx, sy), scaled so that one
@@ -64,13 +67,92 @@ pub fn setup<S: EventSink>(
     let (r0, rx, ry) = ray_terms(cam);
     let m = &tex.world_to_tex;
     let q = |v: DVec3, sink: &mut S| v.to_array().map(|c| quant(&u.texpos, c, sink));
-    TexSetup {
+    let mut ts = TexSetup {
         eye: q(m.transform_point3(cam.eye), sink),
         r0: q(m.transform_vector3(r0), sink),
         rx: q(m.transform_vector3(rx), sink),
         ry: q(m.transform_vector3(ry), sink),
         lod_offset: quant(&u.log2, bias - tex.texel_world.log2(), sink),
+        words64: None,
+    };
+    ts.words64 = words64(&ts);
+    ts
+}
+
+/// [`TexSetup::words64`] of `ts`.
+pub fn words64(ts: &TexSetup) -> Option<[[i64; 3]; 4]> {
+    let mut w = [[0; 3]; 4];
+    for (o, v) in w.iter_mut().zip([ts.eye, ts.r0, ts.rx, ts.ry]) {
+        for k in 0..3 {
+            o[k] = i64::try_from(v[k]).ok()?;
+        }
     }
+    Some(w)
+}
+
+/// Address generation's operations on `i64` words, prepared from the texpos, depth and
+/// texcoord formats (`Ops::pos_half`, `Ops::pos_add`, `Ops::pos_depth`, `Ops::coord`) when
+/// each rounds by a right shift into a format whose words fit an `i64`: what those
+/// operations return on the same operands (the products are checked; one that leaves an
+/// `i64` makes the position run again on the prepared operations). The words are tallied in
+/// registers and handed over once per address (for a sink that keeps only tallies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pos64 {
+    half: Round,
+    add: Round,
+    depth: Round,
+    coord: Round,
+    /// 1 in texpos words, for (t + 1)/2.
+    one: i64,
+}
+
+impl Pos64 {
+    pub fn new(texpos: &QFormat, depth: &QFormat, texcoord: &QFormat) -> Option<Pos64> {
+        let f = texpos.frac_bits as i32;
+        // Words of at most 62 bits: a sum of two, and t + 1, stay inside an `i64`.
+        ((0..=60).contains(&f) && texpos.total_bits <= 62).then_some(())?;
+        Some(Pos64 {
+            half: Round::mul(&QFormat::signed(40, 1), texpos, texpos)?,
+            add: Round::add(texpos, texpos, texpos)?,
+            depth: Round::mul(depth, texpos, texpos)?,
+            // As `Ops::coord` (`scaled_op` of texpos fraction bits + 1).
+            coord: Round::new(f + 1, texcoord)?,
+            one: 1i64 << f,
+        })
+    }
+
+    /// [`position`]'s eighteen texpos words, tallied in `n`; None when a product leaves an
+    /// `i64` (nothing is counted then).
+    #[inline(always)]
+    fn position(&self, w: &[[i64; 3]; 4], x: u32, y: u32, d: i64, n: &mut Words) -> Option<[i64; 3]> {
+        let (sx, sy) = (2 * x as i64 + 1, 2 * y as i64 + 1);
+        let [eye, r0, rx, ry] = w;
+        let mut t = [0; 3];
+        // A product that leaves an `i64` sets `over` (the sums of two words cannot).
+        let mut over = false;
+        let mut mul = |a: i64, b: i64| {
+            let (p, o) = a.overflowing_mul(b);
+            over |= o;
+            p
+        };
+        for k in 0..3 {
+            let a = word(&self.half, mul(sx, rx[k]), n);
+            let b = word(&self.half, mul(sy, ry[k]), n);
+            let r = word(&self.add, r0[k] + a, n);
+            let r = word(&self.add, r + b, n);
+            let dr = word(&self.depth, mul(d, r), n);
+            t[k] = word(&self.add, eye[k] + dr, n);
+        }
+        (!over).then_some(t)
+    }
+}
+
+/// One result of a [`Round`] into a tally.
+#[inline(always)]
+fn word(r: &Round, v: i64, n: &mut Words) -> i64 {
+    let (q, st) = r.apply(v);
+    n.add(q, st);
+    q
 }
 
 /// The texture-space position at eye depth `d` (depth word) on the ray through pixel (x, y).
@@ -193,6 +275,21 @@ pub fn address<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> ([i128; 3], i128) {
+    if S::TALLIES && tex.parameterization == Parameterization::Layered {
+        if let (Some(p), Some(w), Ok(d)) = (&u.ops.pos64, &ts.words64, i64::try_from(dmid)) {
+            {
+                let mut n = Words::default();
+                if let Some(t) = p.position(w, x, y, d, &mut n) {
+                    sink.record_tally(u.texpos.id, &n.tally(), u.texpos.fmt.overflow);
+                    let mut c = Words::default();
+                    // (t + 1)/2: an add and a shift, one rounding into the texcoord word.
+                    let uvw = t.map(|t| word(&p.coord, t + p.one, &mut c) as i128);
+                    sink.record_tally(u.texcoord.id, &c.tally(), u.texcoord.fmt.overflow);
+                    return (uvw, lod(tex, ts, len, u, sink));
+                }
+            }
+        }
+    }
     let t = position(ts, x, y, dmid, u, sink);
     (coords(tex, t, u, sink), lod(tex, ts, len, u, sink))
 }
@@ -470,6 +567,296 @@ fn filter64<C: FilterCount>(
     [r[0] as i128, r[1] as i128, r[2] as i128]
 }
 
+/// The bilinear and trilinear filter on unsigned texel and weight words (every shipped
+/// architecture), on top of [`Lerp64`]'s formats: with every word non-negative, a lerp's
+/// sum pa + pb is at least each product, so one compare of the sum checks all three words,
+/// the sum is the largest of the three and the smallest non-zero one is a product's; the
+/// results are tallied in registers ([`vv_fixed::kern::Words`]) and handed over once per
+/// read. Any overflow (rare: a rounding up past the largest texel or weight word) makes the
+/// read run again on [`Lerp64`], which counts it, so the words and the counts are always
+/// those of the prepared operations (a test compares both on every architecture, filter
+/// and an architecture that overflows).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FilterU {
+    one: i64,
+    /// A coordinate's fraction (texcoord fraction bits) → weight, texel × weight → texel.
+    split: Round,
+    mul: Round,
+    tmax: i64,
+    wmax: i64,
+}
+
+/// Texture coordinates of [`FilterU`]'s bilinear split: at most this many bits, texture
+/// axes of fewer than 2^`AXIS_BITS` texels, so that c·n fits an `i64` with room.
+const COORD_BITS: u32 = 40;
+const AXIS_BITS: u32 = 20;
+
+impl FilterU {
+    /// None unless the texel and weight words are unsigned, [`Lerp64`] applies, the weight
+    /// has no more fraction bits than the coordinate and the coordinate at most 40 bits.
+    pub fn new(texcoord: &QFormat, texel: &QFormat, weight: &QFormat) -> Option<FilterU> {
+        Lerp64::new(texel, weight)?;
+        let ok = !texel.signed
+            && !weight.signed
+            && texcoord.total_bits as u32 <= COORD_BITS
+            && texel.frac_bits >= 0
+            && weight.frac_bits >= 0;
+        if !ok {
+            return None;
+        }
+        let tc_fb = texcoord.frac_bits.max(0);
+        // As `Ops::split_weight` and `Ops::lerp_mul`; 1 − t and pa + pb keep their binary
+        // point (no rounding, the range check only).
+        let split = Round::requantise(&QFormat::signed(64, tc_fb), weight)?;
+        let mul = Round::mul(texel, weight, texel)?;
+        Round::add(weight, weight, weight).filter(|r| r.shift() == 0)?;
+        Round::add(texel, texel, texel).filter(|r| r.shift() == 0)?;
+        Some(FilterU {
+            one: 1i64 << weight.frac_bits,
+            split,
+            mul,
+            tmax: texel.max_raw() as i64,
+            wmax: weight.max_raw() as i64,
+        })
+    }
+}
+
+/// Overflow and inexact counts of a stored texel status (bits 2c and 2c + 1 of channel c),
+/// as `overflows | inexact << 8`.
+const TEXEL_STATUS: [u16; 64] = {
+    let mut t = [0u16; 64];
+    let mut i = 0;
+    while i < 64 {
+        let ov = (i & 1) + (i >> 2 & 1) + (i >> 4 & 1);
+        let ix = (i >> 1 & 1) + (i >> 3 & 1) + (i >> 5 & 1);
+        t[i] = (ov | ix << 8) as u16;
+        i += 1;
+    }
+    t
+};
+
+/// [`FilterU`]'s running tallies of one read.
+struct AccU {
+    weight: Words,
+    texel: Words,
+    /// Stored texel statuses, summed as `TEXEL_STATUS` gives them.
+    status: u64,
+    /// A word left its format: the read runs again on [`Lerp64`].
+    bad: bool,
+}
+
+impl FilterU {
+    /// A weight word counted (`ops` and the range; never inexact).
+    #[inline(always)]
+    fn weight_word(&self, w: i64, acc: &mut AccU) {
+        acc.bad |= w as u64 > self.wmax as u64;
+        acc.weight.range(w as u64);
+    }
+
+    /// A coordinate's fraction into a weight word.
+    #[inline(always)]
+    fn split_weight(&self, fr: i64, acc: &mut AccU) -> i64 {
+        let (t, inexact) = self.split.round(fr);
+        acc.weight.inexact += inexact as u64;
+        self.weight_word(t, acc);
+        t
+    }
+
+    /// a·s + b·t, s = 1 − t (counted by the caller), as `lerp64` on unsigned words. Out of
+    /// line: inlined seven times, the filter's words no longer fit the registers.
+    #[inline(never)]
+    fn lerp(&self, a: [i64; 3], b: [i64; 3], t: i64, s: i64, acc: &mut AccU) -> [i64; 3] {
+        let mut out = [0; 3];
+        for k in 0..3 {
+            let (pa, ia) = self.mul.round(a[k] * s);
+            let (pb, ib) = self.mul.round(b[k] * t);
+            let sum = pa + pb;
+            let w = &mut acc.texel;
+            w.inexact += ia as u64 + ib as u64;
+            acc.bad |= sum > self.tmax;
+            w.max = w.max.max(sum as u64);
+            w.min_m1 = w
+                .min_m1
+                .min((pa as u64).wrapping_sub(1))
+                .min((pb as u64).wrapping_sub(1));
+            w.or |= (pa | pb | sum) as u64;
+            out[k] = sum;
+        }
+        out
+    }
+
+    /// A texel word read from the texture memory, with its stored status.
+    #[inline(always)]
+    fn texel(&self, l: &LevelWords, x: usize, y: usize, z: usize, acc: &mut AccU) -> [i64; 3] {
+        let t = l.texels[(z * l.dims[1] + y) * l.dims[0] + x];
+        acc.status += TEXEL_STATUS[(t.st & 63) as usize] as u64;
+        for w in t.w {
+            acc.texel.range(w as u64);
+        }
+        t.w
+    }
+
+    /// One bilinear read on level `lw` (its taps already handed over).
+    #[inline(always)]
+    fn bilinear(
+        &self,
+        lw: &LevelWords,
+        (taps, z, fr): ([(usize, usize); 4], usize, [i64; 2]),
+        acc: &mut AccU,
+    ) -> [i64; 3] {
+        let tx = self.split_weight(fr[0], acc);
+        let ty = self.split_weight(fr[1], acc);
+        // 1 − tx serves both lerps of the row: one word, counted twice.
+        let (sx, sy) = (self.one - tx, self.one - ty);
+        self.weight_word(sx, acc);
+        self.weight_word(sy, acc);
+        if acc.bad {
+            // The weights are words of their format from here on (t, 1 − t ≥ 0, summing to
+            // one), so a lerp adds at most an ulp and no product leaves an `i64`.
+            return [0; 3];
+        }
+        let t0 = self.texel(lw, taps[0].0, taps[0].1, z, acc);
+        let t1 = self.texel(lw, taps[1].0, taps[1].1, z, acc);
+        let t2 = self.texel(lw, taps[2].0, taps[2].1, z, acc);
+        let t3 = self.texel(lw, taps[3].0, taps[3].1, z, acc);
+        let top = self.lerp(t0, t1, tx, sx, acc);
+        let bot = self.lerp(t2, t3, tx, sx, acc);
+        self.lerp(top, bot, ty, sy, acc)
+    }
+}
+
+/// [`bilinear_taps`] on `i64` words, for coordinates of at most [`COORD_BITS`] bits on axes
+/// of fewer than 2^[`AXIS_BITS`] texels (None otherwise).
+#[inline(always)]
+fn bilinear_taps64(
+    dims: [usize; 3],
+    uvw: [i64; 3],
+    fb: u32,
+) -> Option<([(usize, usize); 4], usize, [i64; 2])> {
+    let [nx, ny, nz] = dims;
+    if (nx | ny | nz) >> AXIS_BITS != 0 {
+        return None;
+    }
+    let split = |c: i64, n: usize| {
+        let v = c * n as i64 - (1i64 << fb) / 2;
+        let cell = v >> fb;
+        (cell, v - (cell << fb))
+    };
+    let wrap = |v: i64, n: usize| {
+        let n = n as i64;
+        if (0..n).contains(&v) {
+            v as usize
+        } else if v == -1 {
+            (n - 1) as usize
+        } else if v == n {
+            0
+        } else {
+            v.rem_euclid(n) as usize
+        }
+    };
+    let (x0, fx) = split(uvw[0], nx);
+    let (y0, fy) = split(uvw[1], ny);
+    let (xa, xb) = (wrap(x0, nx), wrap(x0 + 1, nx));
+    let (ya, yb) = (wrap(y0, ny), wrap(y0 + 1, ny));
+    let z = (((uvw[2] * nz as i64) >> fb) as usize).min(nz - 1);
+    Some(([(xa, ya), (xb, ya), (xa, yb), (xb, yb)], z, [fx, fy]))
+}
+
+/// [`sample`]'s bilinear and trilinear filters on [`FilterU`], for a sink that keeps only
+/// tallies. None (and no tap handed over) when the coordinates or the texture are outside
+/// its domain; the caller then runs [`filter64`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn filter_u<S: EventSink>(
+    f: &FilterU,
+    lp: &Lerp64,
+    words: &TexelWords,
+    uvw: [i128; 3],
+    (l0, l1, frac): (usize, Option<usize>, i128),
+    u: &Units,
+    sink: &mut S,
+    tap: &mut impl FnMut(usize, usize, usize, usize),
+) -> Option<[i128; 3]> {
+    let fb = u.texcoord.fmt.frac_bits.max(0) as u32;
+    if uvw.iter().any(|&c| c as u128 >> COORD_BITS != 0) {
+        return None;
+    }
+    let c = uvw.map(|c| c as i64);
+    let w0 = &words.levels[l0];
+    let p0 = bilinear_taps64(w0.dims, c, fb)?;
+    let second = match l1 {
+        Some(l1) => {
+            let w1 = &words.levels[l1];
+            Some((l1, w1, bilinear_taps64(w1.dims, c, fb)?))
+        }
+        None => None,
+    };
+    let mut acc = AccU {
+        weight: Words::default(),
+        texel: Words::default(),
+        status: 0,
+        bad: false,
+    };
+    for (x, y) in p0.0 {
+        tap(l0, x, y, p0.1);
+    }
+    let a = f.bilinear(w0, p0, &mut acc);
+    // Per bilinear read: 5 weight words (1 − tx twice), 4 texels and 3 lerps of 3 words each.
+    let (r, reads) = match second {
+        None => (a, 1),
+        Some((l1, w1, p1)) => {
+            for (x, y) in p1.0 {
+                tap(l1, x, y, p1.1);
+            }
+            let b = f.bilinear(w1, p1, &mut acc);
+            let (t, st) = u.ops.lod_weight.apply(frac);
+            acc.bad |= st.overflow;
+            acc.weight.inexact += st.inexact as u64;
+            let t = t as i64;
+            f.weight_word(t, &mut acc);
+            let s = f.one - t;
+            f.weight_word(s, &mut acc);
+            acc.weight.ops += 2;
+            acc.texel.ops += 9;
+            if acc.bad {
+                return Some(filter_u_overflowed(lp, words, uvw, (l0, Some(l1), frac), u, sink));
+            }
+            (f.lerp(a, b, t, s, &mut acc), 2)
+        }
+    };
+    if acc.bad {
+        // Out of line: the prepared operations count the overflow; the taps are handed over.
+        return Some(filter_u_overflowed(lp, words, uvw, (l0, l1, frac), u, sink));
+    }
+    acc.weight.ops += 5 * reads;
+    acc.texel.ops += 39 * reads;
+    acc.texel.overflows += acc.status & 0xff;
+    acc.texel.inexact += acc.status >> 8;
+    let (weight, texel) = (acc.weight.tally(), acc.texel.tally());
+    sink.record_tally(u.weight.id, &weight, u.weight.fmt.overflow);
+    sink.record_tally(u.texel.id, &texel, u.texel.fmt.overflow);
+    Some([r[0] as i128, r[1] as i128, r[2] as i128])
+}
+
+/// A read on which [`FilterU`] saw a word leave its format, again on [`Lerp64`] (its taps
+/// already handed over).
+#[cold]
+#[inline(never)]
+fn filter_u_overflowed<S: EventSink>(
+    lp: &Lerp64,
+    words: &TexelWords,
+    uvw: [i128; 3],
+    lv: (usize, Option<usize>, i128),
+    u: &Units,
+    sink: &mut S,
+) -> [i128; 3] {
+    let mut c = Tallies::default();
+    let r = filter64(lp, words, uvw, lv, u, &mut c, &mut |_, _, _, _| {});
+    sink.record_tally(u.weight.id, &c.weight, u.weight.fmt.overflow);
+    sink.record_tally(u.texel.id, &c.texel, u.texel.fmt.overflow);
+    r
+}
+
 /// Texel index of coordinate word `c` (fb fraction bits) on an axis of `n` texels (nearest).
 fn index(c: i128, n: usize, fb: u32) -> usize {
     (((c * n as i128) >> fb) as usize).min(n - 1)
@@ -615,6 +1002,11 @@ pub fn sample_taps<S: EventSink>(
         if !S::TALLIES {
             return filter64(lp, words, uvw, lv, u, &mut Direct { u, sink }, &mut tap);
         }
+        if let Some(f) = &u.ops.filter_u {
+            if let Some(r) = filter_u(f, lp, words, uvw, lv, u, sink, &mut tap) {
+                return r;
+            }
+        }
         let mut c = Tallies::default();
         let r = filter64(lp, words, uvw, lv, u, &mut c, &mut tap);
         // Copies handed over: the tallies themselves never leave this function, so they
@@ -688,6 +1080,11 @@ pub fn medium<S: EventSink>(
     let Some(t) = texel else {
         return (mc.density, mc.colour);
     };
+    if S::TALLIES {
+        if let Some(r) = u.ops.medium64.and_then(|m| m.run(mc, t, u, sink)) {
+            return r;
+        }
+    }
     let o = &u.ops;
     // The sum has two more integer bits than the texel word (`Ops::opac_mean`).
     let sum = t[0] + t[1] + t[2];
@@ -706,6 +1103,101 @@ pub fn medium<S: EventSink>(
     (sigma, c)
 }
 
+/// The medium's operations on `i64` words, prepared from the texel, opac, extinction and
+/// colour formats (`Ops::opac_mean`, `opac_sub`, `medium_sigma`, `medium_colour`) when they are
+/// unsigned, round by a right shift and every product of two words fits an `i64`: what those
+/// operations return on words of their formats. The three colour words are tallied in
+/// registers (for a sink that keeps only tallies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Medium64 {
+    mean: Round,
+    sub: Round,
+    sigma: Round,
+    colour: Round,
+    one: i64,
+    third: i64,
+    tmax: i64,
+    emax: i64,
+    cmax: i64,
+}
+
+impl Medium64 {
+    pub fn new(
+        texel: &QFormat,
+        opac: &QFormat,
+        e: &QFormat,
+        c: &QFormat,
+        third: i128,
+    ) -> Option<Medium64> {
+        use super::accumulator::unsigned_max;
+        let (tmax, omax) = (unsigned_max(texel)?, unsigned_max(opac)?);
+        let (emax, cmax) = (unsigned_max(e)?, unsigned_max(c)?);
+        let bits = |m: i64| 64 - m.leading_zeros();
+        let narrow = bits(tmax) + 2 + bits(omax) <= 62
+            && bits(emax) + bits(omax) <= 62
+            && bits(cmax) + bits(tmax) <= 62
+            && (0..=60).contains(&opac.frac_bits);
+        narrow.then_some(())?;
+        // As `Ops::opac_mean`: the sum of three texels has two more integer bits.
+        let sum = QFormat::unsigned(texel.total_bits.saturating_add(2), texel.frac_bits);
+        Some(Medium64 {
+            mean: Round::mul(&sum, opac, opac)?,
+            sub: Round::add(opac, opac, opac)?,
+            sigma: Round::mul(e, opac, e)?,
+            colour: Round::mul(c, texel, c)?,
+            one: 1i64 << opac.frac_bits,
+            third: super::accumulator::word64(third, omax)?,
+            tmax,
+            emax,
+            cmax,
+        })
+    }
+
+    /// [`medium`] of a textured medium on words of the formats; None (nothing counted) when
+    /// an input is not.
+    #[inline(always)]
+    fn run<S: EventSink>(
+        &self,
+        mc: &MediumConst,
+        t: [i128; 3],
+        u: &Units,
+        sink: &mut S,
+    ) -> Option<(i128, [i128; 3])> {
+        use super::accumulator::word64;
+        let tw = [
+            word64(t[0], self.tmax)?,
+            word64(t[1], self.tmax)?,
+            word64(t[2], self.tmax)?,
+        ];
+        let density = word64(mc.density, self.emax)?;
+        let cw = [
+            word64(mc.colour[0], self.cmax)?,
+            word64(mc.colour[1], self.cmax)?,
+            word64(mc.colour[2], self.cmax)?,
+        ];
+        let (mean, st) = self.mean.apply((tw[0] + tw[1] + tw[2]) * self.third);
+        u.opac.count(mean as i128, st, sink);
+        let opac = if mc.inverse {
+            let (o, st) = self.sub.apply(self.one - mean);
+            u.opac.count(o as i128, st, sink);
+            o
+        } else {
+            mean
+        };
+        let (sigma, st) = self.sigma.apply(density * opac);
+        u.extinction.count(sigma as i128, st, sink);
+        let mut n = Words::default();
+        let mut c = [0; 3];
+        for k in 0..3 {
+            let (w, st) = self.colour.apply(cw[k] * tw[k]);
+            n.add(w, st);
+            c[k] = w as i128;
+        }
+        sink.record_tally(u.colour.id, &n.tally(), u.colour.fmt.overflow);
+        Some((sigma as i128, c))
+    }
+}
+
 /// The running mix of a segment's media: Σσᵢ (extinction word) and Σσᵢ·colourᵢ (wcolour
 /// words).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -714,8 +1206,117 @@ pub struct Mix {
     pub wc: [i128; 3],
 }
 
+/// The mix's operations on `i64` words, prepared from the extinction, colour, wcolour and
+/// sigma_recip formats (`Ops::mix_sigma`, `mix_mul`, `mix_add`, `mix_colour`) when they are
+/// unsigned, round by a right shift and every product of two words fits an `i64`: what those
+/// operations return on words of their formats. A mix step's wcolour words and a resolve's
+/// colour words are tallied in registers (for a sink that keeps only tallies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mix64 {
+    sig: Round,
+    mul: Round,
+    add: Round,
+    colour: Round,
+    emax: i64,
+    cmax: i64,
+    wmax: i64,
+    rmax: i64,
+}
+
+impl Mix64 {
+    pub fn new(e: &QFormat, c: &QFormat, w: &QFormat, r: &QFormat) -> Option<Mix64> {
+        use super::accumulator::unsigned_max;
+        let (emax, cmax, wmax) = (unsigned_max(e)?, unsigned_max(c)?, unsigned_max(w)?);
+        let rmax = unsigned_max(r)?;
+        let bits = |m: i64| 64 - m.leading_zeros();
+        let narrow = bits(emax) + bits(cmax) <= 62 && bits(wmax) + bits(rmax) <= 62;
+        narrow.then_some(())?;
+        Some(Mix64 {
+            sig: Round::add(e, e, e)?,
+            mul: Round::mul(e, c, w)?,
+            add: Round::add(w, w, w)?,
+            colour: Round::mul(w, r, c)?,
+            emax,
+            cmax,
+            wmax,
+            rmax,
+        })
+    }
+
+    /// [`mix_add`] on words of the formats; false (nothing counted) when an input is not.
+    #[inline(always)]
+    fn add_to<S: EventSink>(
+        &self,
+        mix: &mut Mix,
+        sigma: i128,
+        c: [i128; 3],
+        u: &Units,
+        sink: &mut S,
+    ) -> bool {
+        use super::accumulator::word64;
+        let (Some(ms), Some(s)) = (word64(mix.sigma, self.emax), word64(sigma, self.emax)) else {
+            return false;
+        };
+        let (mut cc, mut wc) = ([0; 3], [0; 3]);
+        for k in 0..3 {
+            let (Some(a), Some(b)) = (word64(c[k], self.cmax), word64(mix.wc[k], self.wmax))
+            else {
+                return false;
+            };
+            (cc[k], wc[k]) = (a, b);
+        }
+        let (m, st) = self.sig.apply(ms + s);
+        u.extinction.count(m as i128, st, sink);
+        mix.sigma = m as i128;
+        let mut n = Words::default();
+        for k in 0..3 {
+            let (p, st) = self.mul.apply(s * cc[k]);
+            n.add(p, st);
+            let (w, st) = self.add.apply(wc[k] + p);
+            n.add(w, st);
+            mix.wc[k] = w as i128;
+        }
+        sink.record_tally(u.wcolour.id, &n.tally(), u.wcolour.fmt.overflow);
+        true
+    }
+
+    /// The colour words of [`mix_resolve`] (wcolour × 1/Σσ) on words of the formats, tallied;
+    /// None (nothing counted) when an input is not.
+    #[inline(always)]
+    fn colour<S: EventSink>(
+        &self,
+        wc: &[i128; 3],
+        r: i128,
+        u: &Units,
+        sink: &mut S,
+    ) -> Option<[i128; 3]> {
+        use super::accumulator::word64;
+        let r = word64(r, self.rmax)?;
+        let w = [
+            word64(wc[0], self.wmax)?,
+            word64(wc[1], self.wmax)?,
+            word64(wc[2], self.wmax)?,
+        ];
+        let mut n = Words::default();
+        let c = w.map(|w| {
+            let (c, st) = self.colour.apply(w * r);
+            n.add(c, st);
+            c as i128
+        });
+        sink.record_tally(u.colour.id, &n.tally(), u.colour.fmt.overflow);
+        Some(c)
+    }
+}
+
 /// Adds one medium to the mix.
 pub fn mix_add<S: EventSink>(mix: &mut Mix, sigma: i128, c: [i128; 3], u: &Units, sink: &mut S) {
+    if S::TALLIES {
+        if let Some(m) = &u.ops.mix64 {
+            if m.add_to(mix, sigma, c, u, sink) {
+                return;
+            }
+        }
+    }
     let o = &u.ops;
     mix.sigma = counted(&u.extinction, o.mix_sigma.apply(mix.sigma, sigma), sink);
     for k in 0..3 {
@@ -735,6 +1336,11 @@ pub fn mix_resolve<S: EventSink>(mix: &Mix, u: &Units, sink: &mut S) -> Option<(
     let (r, st) = u.sigma_recip_unit.eval_raw(mix.sigma);
     u.sigma_recip.count(r, st, sink);
     sink.lut(u.sigma_recip.id, mix.sigma, r);
+    if S::TALLIES {
+        if let Some(c) = u.ops.mix64.and_then(|m| m.colour(&mix.wc, r, u, sink)) {
+            return Some((s2, c));
+        }
+    }
     let mut c = [0; 3];
     for (c, &w) in c.iter_mut().zip(&mix.wc) {
         *c = counted(&u.colour, u.ops.mix_colour.apply(w, r), sink);
@@ -924,6 +1530,216 @@ mod tests {
             assert!(ra.counters(fast.texel.id).unwrap().ops > 0);
         }
         assert_eq!(cases, 6 * 3 * 3000);
+    }
+
+    /// The unsigned filter ([`FilterU`]) leaves a registry as the `i64` filter does and
+    /// returns its texels and taps, at every architecture, for every filter, on coordinates
+    /// and LODs over the whole range, and on formats that round every way and overflow (a
+    /// rounding up past the largest texel, a weight that saturates or wraps).
+    #[test]
+    fn unsigned_filter_is_the_i64_filter() {
+        use vv_fixed::{Overflow, Rounding};
+        let s = scene();
+        let mut archs: Vec<_> = ["baseline", "narrow", "wide", "lean", "minimal"]
+            .iter()
+            .map(|n| {
+                let p = format!("{}/../../configs/arch/{n}.ron", env!("CARGO_MANIFEST_DIR"));
+                ArchConfig::load(std::path::Path::new(&p)).unwrap()
+            })
+            .collect();
+        for (r, o) in [
+            (Rounding::HalfUp, Overflow::Saturate),
+            (Rounding::HalfEven, Overflow::Wrap),
+            (Rounding::Truncate, Overflow::Saturate),
+        ] {
+            let mut a = ArchConfig::narrow();
+            a.datapath.texel = QFormat::unsigned(6, 6).with_rounding(r).with_overflow(o);
+            a.datapath.weight = QFormat::unsigned(2, 1).with_rounding(r).with_overflow(o);
+            archs.push(a);
+        }
+        let mut overflowed = 0;
+        for arch in &archs {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            assert!(fast.ops.filter_u.is_some());
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            slow.ops.filter_u = None;
+            for filter in [Filter::Bilinear, Filter::Trilinear] {
+                let mut tex = s.textures[0].clone();
+                tex.filter = filter;
+                let words = texel_words(&tex, &fast);
+                let (cf, lf) = (fast.texcoord.fmt, fast.lod.fmt);
+                let max_lod = (tex.max_level() as i128) << lf.frac_bits.max(0);
+                for i in 0..2000u64 {
+                    let h = |k: u64| {
+                        let mut z = (i * 5 + k).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                        z = (z ^ (z >> 29)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                        z ^ (z >> 32)
+                    };
+                    let c = |k| (h(k) as i128).rem_euclid(cf.max_raw() + 1);
+                    let uvw = [c(1), c(2), c(3)];
+                    let lod = (h(4) as i128).rem_euclid(max_lod + 1);
+                    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+                    let got = sample_taps(&tex, &words, uvw, lod, &fast, &mut ra, |l, x, y, z| {
+                        ta.push((l, x, y, z))
+                    });
+                    let want = sample_taps(&tex, &words, uvw, lod, &slow, &mut rb, |l, x, y, z| {
+                        tb.push((l, x, y, z))
+                    });
+                    assert_eq!(got, want, "{uvw:?} {lod}");
+                    assert_eq!(ta, tb, "{uvw:?} {lod}");
+                }
+            }
+            // A texture at 63/64 everywhere, the largest word of the narrow U6.6 texels (exact
+            // in every texel format here): a half-way lerp of two of them rounds up past it
+            // (half up), so the read runs again on `Lerp64` and counts it.
+            let flat = Texture::new(
+                "flat".into(),
+                glam::DMat4::IDENTITY,
+                Parameterization::Layered,
+                Filter::Bilinear,
+                vv_scene::texture::Level {
+                    dims: [4, 4, 1],
+                    texels: vec![[0.984375; 3]; 16],
+                },
+            );
+            let words = texel_words(&flat, &fast);
+            let (before_a, before_b) = (ra.clone(), rb.clone());
+            let fb = fast.texcoord.fmt.frac_bits as u32;
+            // Both fractions ½: u·4 − ½ = 0.5, v·4 − ½ = 1.5.
+            let half = [1i128 << (fb - 2), 2 << (fb - 2), 0];
+            let got = sample(&flat, &words, half, 0, &fast, &mut ra);
+            assert_eq!(got, sample(&flat, &words, half, 0, &slow, &mut rb));
+            assert_eq!(ra, rb);
+            let c = |r: &DatapathRegistry, n: &str| r.counters(r.get(n).unwrap().id).unwrap().overflows;
+            overflowed += c(&ra, "texel") - c(&before_a, "texel");
+            assert_eq!(c(&ra, "texel") - c(&before_a, "texel"), c(&rb, "texel") - c(&before_b, "texel"));
+        }
+        // The half-up narrow words overflowed in a lerp, so those reads ran again.
+        assert!(overflowed > 0);
+    }
+
+    /// Address generation on `i64` words ([`Pos64`]) leaves a registry as the prepared
+    /// operations do and returns their coordinates and LOD, at every architecture, for
+    /// pixels and depths over their whole words (products that leave an `i64`, positions
+    /// that saturate, coordinates that wrap), and with texpos words that round every way.
+    #[test]
+    fn i64_address_is_the_prepared_address() {
+        use vv_fixed::Rounding;
+        let s = scene();
+        let cam = &s.camera;
+        let mut archs: Vec<_> = ["baseline", "narrow", "wide", "lean", "minimal"]
+            .iter()
+            .map(|n| {
+                let p = format!("{}/../../configs/arch/{n}.ron", env!("CARGO_MANIFEST_DIR"));
+                ArchConfig::load(std::path::Path::new(&p)).unwrap()
+            })
+            .collect();
+        for r in [Rounding::HalfUp, Rounding::Truncate] {
+            let mut a = ArchConfig::baseline();
+            a.datapath.texpos = QFormat::signed(30, 18).with_rounding(r);
+            a.datapath.depth = QFormat::signed(40, 24).with_rounding(r);
+            archs.push(a);
+        }
+        let mut fell_back = 0;
+        for arch in &archs {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            assert!(fast.ops.pos64.is_some());
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            slow.ops.pos64 = None;
+            let tex = &s.textures[0];
+            let ts = setup(tex, cam, 0.0, &fast, &mut ra);
+            assert_eq!(ts, setup(tex, cam, 0.0, &slow, &mut rb));
+            let df = fast.depth.fmt;
+            for i in 0..3000u64 {
+                let h = |k: u64| {
+                    let mut z = (i * 3 + k).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                    z = (z ^ (z >> 31)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                    z ^ (z >> 29)
+                };
+                let (x, y) = match i % 3 {
+                    0 => ((h(1) % 256) as u32, (h(2) % 256) as u32),
+                    1 => (h(1) as u32, h(2) as u32),
+                    _ => ((h(1) % 70000) as u32, (h(2) % 70000) as u32),
+                };
+                let span = (df.max_raw() - df.min_raw() + 1) as u128;
+                let word = |k| df.min_raw() + (h(k) as u128 % span) as i128;
+                let d = match i % 4 {
+                    0 => word(3),
+                    1 => df.max_raw(),
+                    _ => word(3) >> (h(5) % 24),
+                };
+                let len = word(4).abs() >> (h(6) % 20);
+                let mut q = ts;
+                if i % 5 == 0 {
+                    // A hand-made setup whose words do not fit an `i64` takes the prepared path.
+                    q.eye[0] = 1 << 70;
+                    q.words64 = words64(&q);
+                    assert!(q.words64.is_none());
+                }
+                let got = address(tex, &q, x, y, d, len, &fast, &mut ra);
+                let want = address(tex, &q, x, y, d, len, &slow, &mut rb);
+                assert_eq!(got, want, "{x} {y} {d} {len}");
+                let pos = |x, y| {
+                    let mut n = Words::default();
+                    let w = ts.words64.unwrap();
+                    fast.ops.pos64.unwrap().position(&w, x, y, d as i64, &mut n)
+                };
+                fell_back += pos(x, y).is_none() as u32;
+            }
+            assert_eq!(ra, rb);
+        }
+        // Some products left an `i64` and ran on the prepared operations.
+        assert!(fell_back > 0);
+    }
+
+    /// The medium and the mix on `i64` words ([`Medium64`], [`Mix64`]) leave a registry as
+    /// the prepared operations do and give their medium, mix and resolved colour, on words of the formats, at the edges, past
+    /// them (the prepared operations then run) and on narrow words that overflow every way.
+    #[test]
+    fn i64_mix_is_the_prepared_mix() {
+        use crate::datapath::accumulator::tests::{kernel_archs, pick};
+        let mut overflows = 0;
+        for arch in kernel_archs() {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            assert!(fast.ops.mix64.is_some() && fast.ops.medium64.is_some());
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            (slow.ops.mix64, slow.ops.medium64) = (None, None);
+            let (ef, cf, wf) = (fast.extinction.fmt, fast.colour.fmt, fast.wcolour.fmt);
+            for i in 0..4000u64 {
+                let h = |k: u64| {
+                    let mut z = (i * 11 + k).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                    z ^ (z >> 31)
+                };
+                let m = Mix {
+                    sigma: pick(&ef, h(1)),
+                    wc: [pick(&wf, h(2)), pick(&wf, h(3)), pick(&wf, h(4))],
+                };
+                let c = [pick(&cf, h(5)), pick(&cf, h(6)), pick(&cf, h(7))];
+                let sigma = pick(&ef, h(8));
+                let mc = MediumConst {
+                    density: pick(&ef, h(9)),
+                    colour: [pick(&cf, h(10)), pick(&cf, h(11)), pick(&cf, h(12))],
+                    inverse: h(13) % 2 == 0,
+                    texture: Some(0),
+                };
+                let tf = fast.texel.fmt;
+                let t = Some([pick(&tf, h(14)), pick(&tf, h(15)), pick(&tf, h(16))]);
+                assert_eq!(medium(&mc, t, &fast, &mut ra), medium(&mc, t, &slow, &mut rb));
+                let (mut a, mut b) = (m, m);
+                mix_add(&mut a, sigma, c, &fast, &mut ra);
+                mix_add(&mut b, sigma, c, &slow, &mut rb);
+                assert_eq!(a, b, "{m:?} {sigma} {c:?}");
+                let (ga, gb) = (mix_resolve(&a, &fast, &mut ra), mix_resolve(&b, &slow, &mut rb));
+                assert_eq!(ga, gb, "{a:?}");
+            }
+            assert_eq!(ra, rb);
+            overflows += ra.iter().map(|(_, _, c)| c.overflows).sum::<u64>();
+        }
+        assert!(overflows > 0);
     }
 
     /// Largest rounding error of a rounding into `f`, in value units.
