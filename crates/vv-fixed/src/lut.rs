@@ -149,6 +149,35 @@ impl Table {
     }
 }
 
+impl Table {
+    /// [`Table::approx`] on 64-bit words, for `width` ≤ 63 and `entry_bits + width −
+    /// index_bits ≤ 61` (so that the interpolation stays below 2^62): the same `(y, s)`.
+    #[inline(always)]
+    fn approx64(&self, frac: u64, width: u32) -> (i64, u32) {
+        let k = self.cfg.index_bits as u32;
+        let (idx, rem, s) = if width >= k {
+            let s = width - k;
+            ((frac >> s) as usize, frac & ((1u64 << s) - 1), s)
+        } else {
+            ((frac << (k - width)) as usize, 0, 0)
+        };
+        let idx = idx.min(self.e.len() - 1);
+        if self.cfg.interpolate {
+            let e0 = self.e[idx];
+            let e1 = self.e[(idx + 1).min(self.e.len() - 1)];
+            ((e0 << s) + (e1 - e0) * rem as i64, s)
+        } else {
+            (self.e[idx], 0)
+        }
+    }
+
+    /// The largest `width` [`Table::approx64`] takes (None: none).
+    fn width64(&self) -> Option<u32> {
+        let smax = 61i32 - self.cfg.entry_bits as i32;
+        (smax > 0).then(|| (self.cfg.index_bits as u32 + smax as u32).min(62))
+    }
+}
+
 /// Maximum rounding error of a result format's rounding mode, in ulps.
 fn round_ulps(r: Rounding) -> f64 {
     match r {
@@ -352,17 +381,63 @@ pub struct Reciprocal {
     input: QFormat,
     output: QFormat,
     t: Table,
+    /// The largest leading-one position `p` of an input magnitude for which the table step
+    /// runs on `u64` / `i64` words ([`Reciprocal::eval64`]): the interpolation
+    /// `(e0 << s) + (e1 − e0)·rem` with `s = p − index_bits` stays below 2^62. None: every
+    /// input takes the `u128` path (Newton steps, or entries too wide).
+    p64: Option<u32>,
 }
 
 impl Reciprocal {
     pub fn new(cfg: LutConfig, input: QFormat, output: QFormat) -> Result<Self, FxError> {
         cfg.validate(true)?;
         check_formats(&input, &output)?;
+        let t = Table::build(cfg, |t| 1.0 / (1.0 + t));
+        let p64 = t.width64().filter(|_| cfg.newton_steps == 0);
         Ok(Reciprocal {
             input,
             output,
-            t: Table::build(cfg, |t| 1.0 / (1.0 + t)),
+            t,
+            p64,
         })
+    }
+
+    /// [`FunctionUnit::eval_raw`] on `u128` / `i128` words (any input).
+    fn eval_wide(&self, raw: i128) -> (i128, Status) {
+        if raw == 0 {
+            return (
+                self.output.max_raw(),
+                Status {
+                    overflow: true,
+                    inexact: false,
+                },
+            );
+        }
+        // Clamp garbage raws into 64-bit magnitude so shifts stay in range.
+        let r = raw.unsigned_abs().min(1u128 << 64);
+        let p = msb(r);
+        let (y, fy) = self.mantissa(r, p);
+        let y = if raw < 0 { -y } else { y };
+        // 1/x = y * 2^-fy * 2^(f - p)
+        requant(y, fy + p as i32 - self.input.frac(), &self.output)
+    }
+
+    /// [`FunctionUnit::eval_raw`] on a non-zero input below 2^63 in magnitude whose leading
+    /// one is at most `p64`: the same table step and rounding on 64-bit words.
+    #[inline(always)]
+    fn eval64(&self, raw: i64, pmax: u32) -> Option<(i128, Status)> {
+        if raw == 0 {
+            return None;
+        }
+        let r = raw.unsigned_abs();
+        let p = 63 - r.leading_zeros();
+        if p > pmax {
+            return None;
+        }
+        let (y, s) = self.t.approx64(r - (1u64 << p), p);
+        let fy = (self.t.fe + s) as i32;
+        let y = if raw < 0 { -y } else { y };
+        Some(requant(y as i128, fy + p as i32 - self.input.frac(), &self.output))
     }
 
     pub fn config(&self) -> LutConfig {
@@ -408,22 +483,12 @@ impl FunctionUnit for Reciprocal {
 
     #[inline]
     fn eval_raw(&self, raw: i128) -> (i128, Status) {
-        if raw == 0 {
-            return (
-                self.output.max_raw(),
-                Status {
-                    overflow: true,
-                    inexact: false,
-                },
-            );
+        if let (Some(pmax), Ok(v)) = (self.p64, i64::try_from(raw)) {
+            if let Some(r) = self.eval64(v, pmax) {
+                return r;
+            }
         }
-        // Clamp garbage raws into 64-bit magnitude so shifts stay in range.
-        let r = raw.unsigned_abs().min(1u128 << 64);
-        let p = msb(r);
-        let (y, fy) = self.mantissa(r, p);
-        let y = if raw < 0 { -y } else { y };
-        // 1/x = y * 2^-fy * 2^(f - p)
-        requant(y, fy + p as i32 - self.input.frac(), &self.output)
+        self.eval_wide(raw)
     }
 
     fn reference(&self, x: f64) -> f64 {
@@ -466,17 +531,60 @@ pub struct Log2 {
     input: QFormat,
     output: QFormat,
     t: Table,
+    /// As [`Reciprocal`]'s: the largest leading-one position of the 64-bit step.
+    p64: Option<u32>,
 }
 
 impl Log2 {
     pub fn new(cfg: LutConfig, input: QFormat, output: QFormat) -> Result<Self, FxError> {
         cfg.validate(false)?;
         check_formats(&input, &output)?;
+        let t = Table::build(cfg, |t| (1.0 + t).log2());
+        // (e << fy) + y with |e| < 2^8 (the leading one's position minus the input's
+        // fraction bits) below 2^62: widths 8 bits short of the table's.
+        let p64 = t.width64().and_then(|w| w.checked_sub(8));
         Ok(Log2 {
             input,
             output,
-            t: Table::build(cfg, |t| (1.0 + t).log2()),
+            t,
+            p64,
         })
+    }
+
+    /// [`FunctionUnit::eval_raw`] on a positive input below 2^63 whose leading one is at
+    /// most `pmax`: the same table step and rounding on 64-bit words.
+    #[inline(always)]
+    fn eval64(&self, raw: i64, pmax: u32) -> Option<(i128, Status)> {
+        if raw <= 0 {
+            return None;
+        }
+        let p = 63 - raw.leading_zeros();
+        if p > pmax {
+            return None;
+        }
+        let (y, s) = self.t.approx64(raw as u64 - (1u64 << p), p);
+        let fy = (self.t.fe + s) as i32;
+        let e = p as i64 - self.input.frac() as i64;
+        Some(requant(((e << fy) + y) as i128, fy, &self.output))
+    }
+
+    /// [`FunctionUnit::eval_raw`] on `u128` / `i128` words (any input).
+    fn eval_wide(&self, raw: i128) -> (i128, Status) {
+        if raw <= 0 {
+            return (
+                self.output.min_raw(),
+                Status {
+                    overflow: true,
+                    inexact: false,
+                },
+            );
+        }
+        let r = (raw as u128).min(1u128 << 64);
+        let p = msb(r);
+        let (y, s) = self.t.approx(r - (1u128 << p), p);
+        let fy = (self.t.fe + s) as i32;
+        let e = p as i128 - self.input.frac() as i128;
+        requant((e << fy) + y, fy, &self.output)
     }
 
     pub fn config(&self) -> LutConfig {
@@ -494,21 +602,12 @@ impl FunctionUnit for Log2 {
 
     #[inline]
     fn eval_raw(&self, raw: i128) -> (i128, Status) {
-        if raw <= 0 {
-            return (
-                self.output.min_raw(),
-                Status {
-                    overflow: true,
-                    inexact: false,
-                },
-            );
+        if let (Some(pmax), Ok(v)) = (self.p64, i64::try_from(raw)) {
+            if let Some(r) = self.eval64(v, pmax) {
+                return r;
+            }
         }
-        let r = (raw as u128).min(1u128 << 64);
-        let p = msb(r);
-        let (y, s) = self.t.approx(r - (1u128 << p), p);
-        let fy = (self.t.fe + s) as i32;
-        let e = p as i128 - self.input.frac() as i128;
-        requant((e << fy) + y, fy, &self.output)
+        self.eval_wide(raw)
     }
 
     fn reference(&self, x: f64) -> f64 {
@@ -538,17 +637,56 @@ pub struct Exp2 {
     input: QFormat,
     output: QFormat,
     t: Table,
+    /// Whether inputs that fit an `i64` take the table step on 64-bit words
+    /// ([`Exp2::eval64`]): the input has 1..=62 fraction bits and the interpolation
+    /// `(e0 << s) + (e1 − e0)·rem`, `s = frac − index_bits`, and 1 + g stay below 2^62.
+    fast: bool,
 }
 
 impl Exp2 {
     pub fn new(cfg: LutConfig, input: QFormat, output: QFormat) -> Result<Self, FxError> {
         cfg.validate(false)?;
         check_formats(&input, &output)?;
+        let f = input.frac();
+        let t = Table::build(cfg, |t| t.exp2() - 1.0);
+        // 1 + g below 2^62 too: (1 << fy) ≤ 2^(entry_bits − 1 + s).
+        let fast = f >= 1 && t.width64().is_some_and(|w| f as u32 <= w);
         Ok(Exp2 {
             input,
             output,
-            t: Table::build(cfg, |t| t.exp2() - 1.0),
+            t,
+            fast,
         })
+    }
+
+    /// [`FunctionUnit::eval_raw`] on an input that fits an `i64` (the input format has
+    /// 1..=62 fraction bits): the same split, table step and rounding on 64-bit words.
+    #[inline(always)]
+    fn eval64(&self, raw: i64) -> (i128, Status) {
+        let f = self.input.frac() as u32;
+        let n = (raw >> f).clamp(-EXP2_N_CLAMP as i64, EXP2_N_CLAMP as i64) as i32;
+        let t = (raw as u64) & ((1u64 << f) - 1);
+        let (g, s) = self.t.approx64(t, f);
+        let fy = (self.t.fe + s) as i32;
+        let y = (1i64 << fy) + g;
+        requant(y as i128, fy - n, &self.output)
+    }
+
+    /// [`FunctionUnit::eval_raw`] on `u128` / `i128` words (any input).
+    fn eval_wide(&self, raw: i128) -> (i128, Status) {
+        let raw = raw.clamp(-(1i128 << 64), 1i128 << 64);
+        let (n, t, width) = self.split(raw);
+        let n = n.clamp(-EXP2_N_CLAMP, EXP2_N_CLAMP) as i32;
+        // table index bits beyond 64 carry nothing: inputs are <= 64 bits
+        let (t, width) = if width > 64 {
+            (t >> (width - 64), 64)
+        } else {
+            (t, width)
+        };
+        let (g, s) = self.t.approx(t, width);
+        let fy = (self.t.fe + s) as i32;
+        let y = (1i128 << fy) + g;
+        requant(y, fy - n, &self.output)
     }
 
     pub fn config(&self) -> LutConfig {
@@ -596,19 +734,12 @@ impl FunctionUnit for Exp2 {
 
     #[inline]
     fn eval_raw(&self, raw: i128) -> (i128, Status) {
-        let raw = raw.clamp(-(1i128 << 64), 1i128 << 64);
-        let (n, t, width) = self.split(raw);
-        let n = n.clamp(-EXP2_N_CLAMP, EXP2_N_CLAMP) as i32;
-        // table index bits beyond 64 carry nothing: inputs are <= 64 bits
-        let (t, width) = if width > 64 {
-            (t >> (width - 64), 64)
-        } else {
-            (t, width)
-        };
-        let (g, s) = self.t.approx(t, width);
-        let fy = (self.t.fe + s) as i32;
-        let y = (1i128 << fy) + g;
-        requant(y, fy - n, &self.output)
+        if self.fast {
+            if let Ok(v) = i64::try_from(raw) {
+                return self.eval64(v);
+            }
+        }
+        self.eval_wide(raw)
     }
 
     fn reference(&self, x: f64) -> f64 {
@@ -716,5 +847,119 @@ impl FunctionUnit for Rsqrt {
         let r = raw.unsigned_abs().clamp(1, 1u128 << 64);
         let (_, h, _) = self.reduce(r);
         pow2(-h) * e + round_ulps(self.output.rounding) * self.output.resolution()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::Overflow;
+    use proptest::prelude::*;
+
+    /// The shipped units (the baseline's depth reciprocal and transparency exp2) take the
+    /// 64-bit step, the proptests below compare it with the wide one.
+    #[test]
+    fn shipped_units_take_the_64_bit_step() {
+        let cfg = LutConfig::new(8, 18, true);
+        let depth = QFormat::signed(32, 20);
+        let u = Reciprocal::new(cfg, depth, QFormat::unsigned(32, 20)).unwrap();
+        let pmax = u.p64.unwrap();
+        assert!(pmax >= 31);
+        assert!(u.eval64(depth.max_raw() as i64, pmax).is_some());
+        let e = Exp2::new(cfg, QFormat::signed(24, 16), QFormat::unsigned(15, 14)).unwrap();
+        assert!(e.fast);
+        let l = Log2::new(LutConfig::new(10, 24, true), depth, QFormat::signed(18, 12)).unwrap();
+        assert!(l.p64.is_some_and(|p| p >= 31));
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2048))]
+
+        /// The reciprocal's 64-bit table step is its `u128` step on every input: any
+        /// configuration (with and without interpolation or Newton steps), input and output
+        /// format, rounding and overflow mode, inputs at 0, ±1, powers of two, the extremes
+        /// and anything.
+        #[test]
+        fn reciprocal_64_bit_step_is_the_wide_step(
+            k in 2u8..=12, e in 4u8..=30, interp in any::<bool>(), newton in 0u8..=2,
+            it in 8u8..=64, ifr in 0i8..=40, ot in 8u8..=64, ofr in 0i8..=40,
+            signed in any::<bool>(), round in 0u8..3, wrap in any::<bool>(),
+            sel in any::<u8>(), x in any::<i128>(),
+        ) {
+            let mut cfg = LutConfig::new(k, e, interp);
+            if newton > 0 {
+                cfg = cfg.with_newton(newton, 0);
+            }
+            let r = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][round as usize];
+            let o = if wrap { Overflow::Wrap } else { Overflow::Saturate };
+            let inp = QFormat::new(it, ifr, true, Rounding::HalfEven, Overflow::Saturate).unwrap();
+            let out = QFormat::new(ot, ofr, signed, r, o).unwrap();
+            let Ok(u) = Reciprocal::new(cfg, inp, out) else { return Ok(()); };
+            let raw = match sel % 8 {
+                0 => 0,
+                1 => 1,
+                2 => -1,
+                3 => 1i128 << (x as u32 % 64),
+                4 => -(1i128 << (x as u32 % 64)),
+                5 => i64::MAX as i128,
+                6 => x % (1i128 << it.min(63)),
+                _ => x,
+            };
+            prop_assert_eq!(u.eval_raw(raw), u.eval_wide(raw), "{:?} {:?} {:?} {}", cfg, inp, out, raw);
+        }
+
+        /// The same for log2's 64-bit table step.
+        #[test]
+        fn log2_64_bit_step_is_the_wide_step(
+            k in 2u8..=12, e in 4u8..=30, interp in any::<bool>(),
+            it in 8u8..=64, ifr in -20i8..=64, ot in 8u8..=64, ofr in 0i8..=40,
+            signed in any::<bool>(), round in 0u8..3, wrap in any::<bool>(),
+            sel in any::<u8>(), x in any::<i128>(),
+        ) {
+            let cfg = LutConfig::new(k, e, interp);
+            let r = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][round as usize];
+            let o = if wrap { Overflow::Wrap } else { Overflow::Saturate };
+            let inp = QFormat::new(it, ifr, true, Rounding::HalfEven, Overflow::Saturate).unwrap();
+            let out = QFormat::new(ot, ofr, signed, r, o).unwrap();
+            let Ok(u) = Log2::new(cfg, inp, out) else { return Ok(()); };
+            let raw = match sel % 8 {
+                0 => 0,
+                1 => 1,
+                2 => -1,
+                3 => 1i128 << (x as u32 % 64),
+                4 => (1i128 << (x as u32 % 64)) - 1,
+                5 => i64::MAX as i128,
+                6 => x % (1i128 << it.min(63)),
+                _ => x,
+            };
+            prop_assert_eq!(u.eval_raw(raw), u.eval_wide(raw), "{:?} {:?} {:?} {}", cfg, inp, out, raw);
+        }
+
+        /// The same for exp2's 64-bit split and table step.
+        #[test]
+        fn exp2_64_bit_step_is_the_wide_step(
+            k in 2u8..=12, e in 4u8..=30, interp in any::<bool>(),
+            it in 8u8..=64, ifr in -4i8..=64, ot in 8u8..=64, ofr in 0i8..=40,
+            signed in any::<bool>(), round in 0u8..3, wrap in any::<bool>(),
+            sel in any::<u8>(), x in any::<i128>(),
+        ) {
+            let cfg = LutConfig::new(k, e, interp);
+            let r = [Rounding::Truncate, Rounding::HalfUp, Rounding::HalfEven][round as usize];
+            let o = if wrap { Overflow::Wrap } else { Overflow::Saturate };
+            let inp = QFormat::new(it, ifr, true, Rounding::HalfEven, Overflow::Saturate).unwrap();
+            let out = QFormat::new(ot, ofr, signed, r, o).unwrap();
+            let Ok(u) = Exp2::new(cfg, inp, out) else { return Ok(()); };
+            let raw = match sel % 8 {
+                0 => 0,
+                1 => 1,
+                2 => -1,
+                3 => 1i128 << (x as u32 % 64),
+                4 => -(1i128 << (x as u32 % 64)),
+                5 => i64::MIN as i128,
+                6 => x % (1i128 << it.min(63)),
+                _ => x,
+            };
+            prop_assert_eq!(u.eval_raw(raw), u.eval_wide(raw), "{:?} {:?} {:?} {}", cfg, inp, out, raw);
+        }
     }
 }
