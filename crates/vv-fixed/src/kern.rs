@@ -118,6 +118,17 @@ impl Round {
         (q + up as i64, rem != 0)
     }
 
+    /// [`Round::round`] of a non-negative value below 2^62 + 2^61 (a product of two unsigned
+    /// words of at most 62 bits together, or a little more): the rounding folded into one
+    /// add and one shift, q = (v + bias + ((v >> n) & odd)) >> n, which cannot overflow there.
+    #[inline(always)]
+    pub fn round_nonneg(&self, v: i64) -> (i64, bool) {
+        debug_assert!((0..(1i64 << 62) + (1i64 << 61)).contains(&v));
+        let n = self.rs;
+        let q = (v + self.bias as i64 + ((v >> n) & self.odd as i64)) >> n;
+        (q, (v as u64) & self.low != 0)
+    }
+
     /// Whether a rounded value is a word of the result format.
     #[inline(always)]
     pub fn fits(&self, q: i64) -> bool {
@@ -285,6 +296,11 @@ mod tests {
             let want = Requant::new(frac, &out).apply_i64(v);
             prop_assert_eq!((q as i128, st), want, "{:?} {} {}", out, frac, v);
             prop_assert_eq!((q as i128, st), crate::arith::requant_i128(v as i128, frac, &out));
+            if v >= 0 && v < (1 << 62) + (1 << 61) {
+                prop_assert_eq!(r.round_nonneg(v), r.round(v));
+            }
+            let w = (x as u64 >> 2) as i64;
+            prop_assert_eq!(r.round_nonneg(w), r.round(w));
             prop_assert_eq!(r.max() as i128, out.max_raw());
             prop_assert_eq!(r.min() as i128, out.min_raw());
         }

@@ -437,7 +437,11 @@ impl Reciprocal {
         let (y, s) = self.t.approx64(r - (1u64 << p), p);
         let fy = (self.t.fe + s) as i32;
         let y = if raw < 0 { -y } else { y };
-        Some(requant(y as i128, fy + p as i32 - self.input.frac(), &self.output))
+        Some(requant(
+            y as i128,
+            fy + p as i32 - self.input.frac(),
+            &self.output,
+        ))
     }
 
     pub fn config(&self) -> LutConfig {

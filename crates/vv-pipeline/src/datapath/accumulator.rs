@@ -192,8 +192,11 @@ impl Blend64 {
     pub fn new(t: &QFormat, op: &QFormat, c: &QFormat) -> Option<Blend64> {
         let (tmax, omax, cmax) = (unsigned_max(t)?, unsigned_max(op)?, unsigned_max(c)?);
         let bits = |m: i64| 64 - m.leading_zeros();
-        let narrow = bits(cmax) + bits(omax) <= 62 && bits(omax) + bits(tmax) <= 62
-            && 2 * bits(tmax) <= 62 && t.frac_bits >= 0 && t.frac_bits < 62;
+        let narrow = bits(cmax) + bits(omax) <= 62
+            && bits(omax) + bits(tmax) <= 62
+            && 2 * bits(tmax) <= 62
+            && t.frac_bits >= 0
+            && t.frac_bits < 62;
         narrow.then_some(())?;
         Some(Blend64 {
             p: Round::add(t, t, op)?,

@@ -124,7 +124,14 @@ impl Pos64 {
     /// [`position`]'s eighteen texpos words, tallied in `n`; None when a product leaves an
     /// `i64` (nothing is counted then).
     #[inline(always)]
-    fn position(&self, w: &[[i64; 3]; 4], x: u32, y: u32, d: i64, n: &mut Words) -> Option<[i64; 3]> {
+    fn position(
+        &self,
+        w: &[[i64; 3]; 4],
+        x: u32,
+        y: u32,
+        d: i64,
+        n: &mut Words,
+    ) -> Option<[i64; 3]> {
         let (sx, sy) = (2 * x as i64 + 1, 2 * y as i64 + 1);
         let [eye, r0, rx, ry] = w;
         let mut t = [0; 3];
@@ -656,7 +663,7 @@ impl FilterU {
     /// A coordinate's fraction into a weight word.
     #[inline(always)]
     fn split_weight(&self, fr: i64, acc: &mut AccU) -> i64 {
-        let (t, inexact) = self.split.round(fr);
+        let (t, inexact) = self.split.round_nonneg(fr);
         acc.weight.inexact += inexact as u64;
         self.weight_word(t, acc);
         t
@@ -668,8 +675,8 @@ impl FilterU {
     fn lerp(&self, a: [i64; 3], b: [i64; 3], t: i64, s: i64, acc: &mut AccU) -> [i64; 3] {
         let mut out = [0; 3];
         for k in 0..3 {
-            let (pa, ia) = self.mul.round(a[k] * s);
-            let (pb, ib) = self.mul.round(b[k] * t);
+            let (pa, ia) = self.mul.round_nonneg(a[k] * s);
+            let (pb, ib) = self.mul.round_nonneg(b[k] * t);
             let sum = pa + pb;
             let w = &mut acc.texel;
             w.inexact += ia as u64 + ib as u64;
@@ -819,7 +826,14 @@ fn filter_u<S: EventSink>(
             acc.weight.ops += 2;
             acc.texel.ops += 9;
             if acc.bad {
-                return Some(filter_u_overflowed(lp, words, uvw, (l0, Some(l1), frac), u, sink));
+                return Some(filter_u_overflowed(
+                    lp,
+                    words,
+                    uvw,
+                    (l0, Some(l1), frac),
+                    u,
+                    sink,
+                ));
             }
             (f.lerp(a, b, t, s, &mut acc), 2)
         }
@@ -1106,8 +1120,7 @@ pub fn medium<S: EventSink>(
 /// The medium's operations on `i64` words, prepared from the texel, opac, extinction and
 /// colour formats (`Ops::opac_mean`, `opac_sub`, `medium_sigma`, `medium_colour`) when they are
 /// unsigned, round by a right shift and every product of two words fits an `i64`: what those
-/// operations return on words of their formats. The three colour words are tallied in
-/// registers (for a sink that keeps only tallies).
+/// operations return on words of their formats (for a sink that keeps only tallies).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Medium64 {
     mean: Round,
@@ -1186,14 +1199,13 @@ impl Medium64 {
         };
         let (sigma, st) = self.sigma.apply(density * opac);
         u.extinction.count(sigma as i128, st, sink);
-        let mut n = Words::default();
+        // Three words: counted one by one (a tally's hand-over costs more).
         let mut c = [0; 3];
         for k in 0..3 {
             let (w, st) = self.colour.apply(cw[k] * tw[k]);
-            n.add(w, st);
+            u.colour.count(w as i128, st, sink);
             c[k] = w as i128;
         }
-        sink.record_tally(u.colour.id, &n.tally(), u.colour.fmt.overflow);
         Some((sigma as i128, c))
     }
 }
@@ -1209,8 +1221,8 @@ pub struct Mix {
 /// The mix's operations on `i64` words, prepared from the extinction, colour, wcolour and
 /// sigma_recip formats (`Ops::mix_sigma`, `mix_mul`, `mix_add`, `mix_colour`) when they are
 /// unsigned, round by a right shift and every product of two words fits an `i64`: what those
-/// operations return on words of their formats. A mix step's wcolour words and a resolve's
-/// colour words are tallied in registers (for a sink that keeps only tallies).
+/// operations return on words of their formats. A mix step's six wcolour words are tallied
+/// in registers (for a sink that keeps only tallies).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Mix64 {
     sig: Round,
@@ -1259,8 +1271,7 @@ impl Mix64 {
         };
         let (mut cc, mut wc) = ([0; 3], [0; 3]);
         for k in 0..3 {
-            let (Some(a), Some(b)) = (word64(c[k], self.cmax), word64(mix.wc[k], self.wmax))
-            else {
+            let (Some(a), Some(b)) = (word64(c[k], self.cmax), word64(mix.wc[k], self.wmax)) else {
                 return false;
             };
             (cc[k], wc[k]) = (a, b);
@@ -1297,14 +1308,12 @@ impl Mix64 {
             word64(wc[1], self.wmax)?,
             word64(wc[2], self.wmax)?,
         ];
-        let mut n = Words::default();
-        let c = w.map(|w| {
+        // Three words: counted one by one (a tally's hand-over costs more).
+        Some(w.map(|w| {
             let (c, st) = self.colour.apply(w * r);
-            n.add(c, st);
+            u.colour.count(c as i128, st, sink);
             c as i128
-        });
-        sink.record_tally(u.colour.id, &n.tally(), u.colour.fmt.overflow);
-        Some(c)
+        }))
     }
 }
 
@@ -1611,9 +1620,13 @@ mod tests {
             let got = sample(&flat, &words, half, 0, &fast, &mut ra);
             assert_eq!(got, sample(&flat, &words, half, 0, &slow, &mut rb));
             assert_eq!(ra, rb);
-            let c = |r: &DatapathRegistry, n: &str| r.counters(r.get(n).unwrap().id).unwrap().overflows;
+            let c =
+                |r: &DatapathRegistry, n: &str| r.counters(r.get(n).unwrap().id).unwrap().overflows;
             overflowed += c(&ra, "texel") - c(&before_a, "texel");
-            assert_eq!(c(&ra, "texel") - c(&before_a, "texel"), c(&rb, "texel") - c(&before_b, "texel"));
+            assert_eq!(
+                c(&ra, "texel") - c(&before_a, "texel"),
+                c(&rb, "texel") - c(&before_b, "texel")
+            );
         }
         // The half-up narrow words overflowed in a lerp, so those reads ran again.
         assert!(overflowed > 0);
@@ -1728,12 +1741,18 @@ mod tests {
                 };
                 let tf = fast.texel.fmt;
                 let t = Some([pick(&tf, h(14)), pick(&tf, h(15)), pick(&tf, h(16))]);
-                assert_eq!(medium(&mc, t, &fast, &mut ra), medium(&mc, t, &slow, &mut rb));
+                assert_eq!(
+                    medium(&mc, t, &fast, &mut ra),
+                    medium(&mc, t, &slow, &mut rb)
+                );
                 let (mut a, mut b) = (m, m);
                 mix_add(&mut a, sigma, c, &fast, &mut ra);
                 mix_add(&mut b, sigma, c, &slow, &mut rb);
                 assert_eq!(a, b, "{m:?} {sigma} {c:?}");
-                let (ga, gb) = (mix_resolve(&a, &fast, &mut ra), mix_resolve(&b, &slow, &mut rb));
+                let (ga, gb) = (
+                    mix_resolve(&a, &fast, &mut ra),
+                    mix_resolve(&b, &slow, &mut rb),
+                );
                 assert_eq!(ga, gb, "{a:?}");
             }
             assert_eq!(ra, rb);
