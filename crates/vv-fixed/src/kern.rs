@@ -296,7 +296,7 @@ mod tests {
             let want = Requant::new(frac, &out).apply_i64(v);
             prop_assert_eq!((q as i128, st), want, "{:?} {} {}", out, frac, v);
             prop_assert_eq!((q as i128, st), crate::arith::requant_i128(v as i128, frac, &out));
-            if v >= 0 && v < (1 << 62) + (1 << 61) {
+            if (0..(1 << 62) + (1 << 61)).contains(&v) {
                 prop_assert_eq!(r.round_nonneg(v), r.round(v));
             }
             let w = (x as u64 >> 2) as i64;

@@ -705,12 +705,7 @@ impl FilterU {
 
     /// One bilinear read on level `lw` (its taps already handed over).
     #[inline(always)]
-    fn bilinear(
-        &self,
-        lw: &LevelWords,
-        (taps, z, fr): ([(usize, usize); 4], usize, [i64; 2]),
-        acc: &mut AccU,
-    ) -> [i64; 3] {
+    fn bilinear(&self, lw: &LevelWords, (taps, z, fr): Taps64, acc: &mut AccU) -> [i64; 3] {
         let tx = self.split_weight(fr[0], acc);
         let ty = self.split_weight(fr[1], acc);
         // 1 − tx serves both lerps of the row: one word, counted twice.
@@ -732,14 +727,13 @@ impl FilterU {
     }
 }
 
+/// A bilinear read's four (x, y) texels, its layer z and its two fractions (`i64` words).
+type Taps64 = ([(usize, usize); 4], usize, [i64; 2]);
+
 /// [`bilinear_taps`] on `i64` words, for coordinates of at most [`COORD_BITS`] bits on axes
 /// of fewer than 2^[`AXIS_BITS`] texels (None otherwise).
 #[inline(always)]
-fn bilinear_taps64(
-    dims: [usize; 3],
-    uvw: [i64; 3],
-    fb: u32,
-) -> Option<([(usize, usize); 4], usize, [i64; 2])> {
+fn bilinear_taps64(dims: [usize; 3], uvw: [i64; 3], fb: u32) -> Option<Taps64> {
     let [nx, ny, nz] = dims;
     if (nx | ny | nz) >> AXIS_BITS != 0 {
         return None;
