@@ -533,6 +533,22 @@ pub fn nominal_bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (
     bounds_widened(q, false, u, sink)
 }
 
+/// The exact adder tree of [`bounds_widened`] on i64 words (`Ops::child64`): coefficient
+/// words of at most 57 bits beside the sign and err ≤ 2^60, so every sum is under 2^62 in
+/// magnitude and the same sums as on i128 words.
+#[inline(always)]
+fn bounds_sums64(q: &FxQuadric, widen: bool) -> (i64, i64) {
+    let a = &q.a;
+    let mut spread = q.b[0].abs() + q.b[1].abs() + q.b[2].abs();
+    spread += 2 * (a[3].abs() + a[4].abs() + a[5].abs());
+    if widen {
+        spread += q.err as i64;
+    }
+    let neg = a[0].min(0) + a[1].min(0) + a[2].min(0);
+    let pos = a[0].max(0) + a[1].max(0) + a[2].max(0);
+    (q.c + neg - spread, q.c + pos + spread)
+}
+
 /// [`bounds`] (`widen`) or [`nominal_bounds`] (not).
 #[inline(always)]
 pub fn bounds_widened<S: EventSink>(
@@ -542,17 +558,7 @@ pub fn bounds_widened<S: EventSink>(
     sink: &mut S,
 ) -> (i128, i128) {
     let (lo, hi) = if u.ops.child64 {
-        // Coefficient words of at most 57 bits beside the sign and err ≤ 2^60: every sum
-        // below is under 2^62 in magnitude, so the same sums on i64 words.
-        let a = &q.a;
-        let mut spread = q.b[0].abs() + q.b[1].abs() + q.b[2].abs();
-        spread += 2 * (a[3].abs() + a[4].abs() + a[5].abs());
-        if widen {
-            spread += q.err as i64;
-        }
-        let neg = a[0].min(0) + a[1].min(0) + a[2].min(0);
-        let pos = a[0].max(0) + a[1].max(0) + a[2].max(0);
-        let (lo, hi) = (q.c + neg - spread, q.c + pos + spread);
+        let (lo, hi) = bounds_sums64(q, widen);
         let d = &u.ops.bounds_dir;
         if let (Some((l, il)), Some((h, ih))) = (d.apply64(lo, false), d.apply64(hi, true)) {
             // Neither end overflowed: both counted in one step.
@@ -966,6 +972,9 @@ pub fn free_form_range_widened<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
+    if S::TALLIES {
+        return free_form_range_tallied(q, factors, widen, u, sink);
+    }
     let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
     if factors.is_empty() {
         return (lo, hi);
@@ -997,6 +1006,80 @@ pub fn free_form_range_widened<S: EventSink>(
         let add = if i == 0 { first } else { &next };
         lo = counted(&u.pert_align, add.apply(lo, tl, false), sink);
         hi = counted(&u.pert_align, add.apply(hi, th, true), sink);
+    }
+    (lo, hi)
+}
+
+/// [`free_form_range_widened`] for a sink that only counts (`EventSink::TALLIES`): the same
+/// words and the same report. A perturbation whose quadric is ≤ 0 over the node (R = 0 at
+/// both ends, the usual case: most perturbations are far from most nodes) adds zero to both
+/// running sums; once the sums are `pert_align` words (after the first adder, or at once
+/// when the first adder neither aligns nor rounds and the bounds word's range lies inside
+/// `pert_align`'s), adding zero gives the same word back, exact and in range, whose range
+/// is already recorded (a range is a max, a min and an OR). Such adds are only counted, all
+/// at once at the end of the call.
+#[inline(never)]
+fn free_form_range_tallied<S: EventSink>(
+    q: &[FxQuadric],
+    factors: &[(Factor, Factor)],
+    widen: bool,
+    u: &Units,
+    sink: &mut S,
+) -> (i128, i128) {
+    debug_assert!(S::TALLIES);
+    let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
+    if factors.is_empty() {
+        return (lo, hi);
+    }
+    let k0 = q[0].exp;
+    let (bf, pf) = (u.bounds.fmt, u.pert_align.fmt);
+    let xf = bf.frac_bits as i32;
+    let first = &u.ops.pert_add;
+    let next = first.same_format();
+    // Whether the sums are pert_align words already recorded (so adding zero is a count).
+    let mut aligned = false;
+    let first_exact = first.is_plain()
+        && bf.signed
+        && bf.min_raw() >= pf.min_raw()
+        && bf.max_raw() <= pf.max_raw();
+    let mut zero_adds = 0u64;
+    for (i, &(flo, fhi)) in factors.iter().enumerate() {
+        let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
+        if l <= 0 && h <= 0 {
+            if aligned {
+                zero_adds += 2;
+                continue;
+            }
+            if first_exact {
+                // lo + 0 = lo, in pert_align's range and exact: counted as the adder counts.
+                sink.record_words(u.pert_align.id, &[lo as i64, hi as i64], 0, pf.overflow);
+                aligned = true;
+                continue;
+            }
+        }
+        let k = q[i + 1].exp;
+        let (tl, th) = if l <= 0 && h <= 0 {
+            (0, 0)
+        } else if !flo.is_negative() {
+            (
+                perturbation_term(l, xf, k, flo, false, k0, u, sink),
+                perturbation_term(h, xf, k, fhi, true, k0, u, sink),
+            )
+        } else {
+            (
+                perturbation_term(h, xf, k, flo, false, k0, u, sink),
+                perturbation_term(l, xf, k, fhi, true, k0, u, sink),
+            )
+        };
+        let add = if aligned { &next } else { first };
+        lo = counted(&u.pert_align, add.apply(lo, tl, false), sink);
+        hi = counted(&u.pert_align, add.apply(hi, th, true), sink);
+        aligned = true;
+    }
+    if zero_adds > 0 {
+        let mut t = vv_fixed::Tally::default();
+        t.add_exact(zero_adds, 0);
+        sink.record_tally(u.pert_align.id, &t, pf.overflow);
     }
     (lo, hi)
 }
@@ -1045,6 +1128,12 @@ impl AddDirected {
             max: out.max_raw(),
             out: *out,
         }
+    }
+
+    /// Whether it neither aligns nor rounds (the sum as it is when in range).
+    #[inline]
+    pub fn is_plain(&self) -> bool {
+        self.plain
     }
 
     /// `AddDirected::new(out, out)`: no alignment, no rounding.
@@ -1977,6 +2066,11 @@ mod fast_equals_exact {
                 let b = exact::free_form_range_widened(&q, &factors, widen, &u, &mut slow);
                 prop_assert_eq!(a, b);
                 prop_assert_eq!(&fast, &slow);
+                // A counting sink takes the tallied path: the same words and report.
+                let (mut tallied, mut each) = (reg.clone(), reg.clone());
+                prop_assert_eq!(free_form_range_widened(&q, &factors, widen, &u, &mut tallied), a);
+                prop_assert_eq!(free_form_range_widened(&q, &factors, widen, &u, &mut EachWord(&mut each)), a);
+                prop_assert_eq!(tallied, each);
             }
         }
     }
@@ -1985,6 +2079,15 @@ mod fast_equals_exact {
         let mut reg = DatapathRegistry::new();
         let u = Units::new(&arch.datapath, &mut reg).unwrap();
         (u, reg)
+    }
+
+    /// A registry fed one event at a time (not `TALLIES`): the word-by-word paths.
+    struct EachWord<'a>(&'a mut DatapathRegistry);
+
+    impl EventSink for EachWord<'_> {
+        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, mode: Overflow) {
+            self.0.record(dp, raw, st, mode);
+        }
     }
 
     fn arb_local() -> impl Strategy<Value = vv_ref::LocalQuadric> {
