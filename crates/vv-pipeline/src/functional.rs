@@ -781,12 +781,17 @@ impl<'a> Setup<'a> {
         // A counting sink takes the children's coefficient words as one tally (the shared
         // A' words in its range once): `ev::child_tallied`.
         let mut tally = vv_fixed::Tally::default();
-        for e in &node.objs {
-            shared.extend(
-                node.quadrics(e)
-                    .iter()
-                    .map(|q| ev::shared_a(q, halved, &self.u)),
-            );
+        // A pixel node's quadrics are its ray's (`centre_ray`), split in z only: a counting
+        // sink takes the ray's three-word update (`ev::ray_child_tallied`), without A'.
+        let rays = pixel && S::TALLIES;
+        if !rays {
+            for e in &node.objs {
+                shared.extend(
+                    node.quadrics(e)
+                        .iter()
+                        .map(|q| ev::shared_a(q, halved, &self.u)),
+                );
+            }
         }
         for &sz in zs {
             for &sy in xys {
@@ -812,7 +817,9 @@ impl<'a> Setup<'a> {
                         let start = child.quads.len() as u32;
                         for fq in q {
                             let h = [sx, sy, sz];
-                            let c = if S::TALLIES {
+                            let c = if rays {
+                                ev::ray_child_tallied(fq, sz, &self.u, sink, &mut tally)
+                            } else if S::TALLIES {
                                 ev::child_tallied(fq, &mut shared[k], h, &self.u, sink, &mut tally)
                             } else {
                                 ev::child_shared(fq, &shared[k], h, &self.u, sink)

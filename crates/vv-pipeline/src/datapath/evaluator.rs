@@ -430,6 +430,52 @@ pub fn child_tallied<S: EventSink>(
     finish_or(&out, or, q.exp, err, u, sink)
 }
 
+/// [`child_tallied`] of a pixel ray's quadric (`centre_ray`: only A_zz, b_z and c non-zero)
+/// for a child that keeps x and y (`sz` the z half), as a counting sink's expansion of a pixel
+/// node makes it: the other seven words are 0 before and after (exact products of 0, which
+/// round to 0 and leave a range as it was), so only the three words are formed and rounded,
+/// and the ten are counted. The same quadric and report as [`child`]; a quadric that is not a
+/// ray, a word that overflows or an i128 datapath takes [`child`].
+#[inline]
+pub fn ray_child_tallied<S: EventSink>(
+    q: &FxQuadric,
+    sz: Half,
+    u: &Units,
+    sink: &mut S,
+    tally: &mut vv_fixed::Tally,
+) -> FxQuadric {
+    debug_assert!(S::TALLIES);
+    let halves = [Half::Keep, Half::Keep, sz];
+    let (a, b) = (&q.a, &q.b);
+    if !u.ops.child64 || (a[0] | a[1] | a[3] | a[4] | a[5] | b[0] | b[1]) != 0 {
+        return child(q, halves, u, sink);
+    }
+    let s = match sz {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    };
+    let sh = (sz != Half::Keep) as u32;
+    // As `child_i64` forms them: A'_zz, b'_z (t_z = 2σ_z·A_zz) and c'.
+    let t = a[2] * s;
+    let exact = [
+        (a[2] * 8) >> (2 * sh),
+        ((t + b[2]) * 8) >> sh,
+        q.c * 8 + s * 2 * (t + 2 * b[2]),
+    ];
+    let mut w = [0i64; 3];
+    let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut w) else {
+        return child(q, halves, u, sink);
+    };
+    // The inexact words' count (each weighs 1 in the error bound): a 3-bit mask's ones.
+    let n = (0xE994u32 >> (2 * inexact)) & 3;
+    tally.add_exact(10, n as u64);
+    tally.record_range(&w);
+    let or = w.iter().fold(0u64, |m, &x| m | x.unsigned_abs());
+    let out = [0, 0, w[0], 0, 0, 0, 0, 0, w[1], w[2]];
+    finish_or(&out, or, q.exp, q.err + n as u64, u, sink)
+}
+
 /// Adds the shared A' words of `s` to `tally`'s range if a [`child_tallied`] used them.
 #[inline]
 pub fn record_shared_range(s: &SharedA, tally: &mut vv_fixed::Tally) {
@@ -1459,6 +1505,61 @@ mod tests {
             assert_eq!(treg.counters(u.coeff.id), reg.counters(u.coeff.id));
             assert_eq!(treg.range(u.coeff.id), reg.range(u.coeff.id));
             assert!(renorm || reg.counters(u.coeff.id).unwrap().overflows > 0);
+        }
+    }
+
+    /// The pixel ray's child update of a counting expansion leaves the quadric and the
+    /// registry of `child`, with and without renormalisation, where words overflow (the
+    /// fallback) and for a quadric that is not a ray.
+    #[test]
+    fn ray_child_equals_child() {
+        for (renorm, narrow) in [(true, false), (false, false), (true, true), (false, true)] {
+            let mut arch = if narrow {
+                ArchConfig::narrow()
+            } else {
+                ArchConfig::baseline()
+            };
+            arch.datapath.renormalise = renorm;
+            let (u, reg) = units(&arch);
+            for (i, l) in [
+                LocalQuadric {
+                    a: [1.0, 2.0, 3.5, 0.5, -0.25, 0.75],
+                    b: [1.0, -3.0, 2.25],
+                    c: -1.5,
+                },
+                LocalQuadric {
+                    a: [0.0, 0.0, -90.0, 0.0, 0.0, 0.0],
+                    b: [0.0, 0.0, 90.0],
+                    c: 90.0,
+                },
+                LocalQuadric {
+                    a: [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0],
+                    b: [0.0, 0.0, -7.0],
+                    c: 0.3,
+                },
+            ]
+            .iter()
+            .enumerate()
+            {
+                let mut r1 = reg.clone();
+                let q0 = quantise(l, &u, &mut r1);
+                let q0 = if i == 0 && narrow {
+                    q0
+                } else {
+                    centre_ray(&q0)
+                };
+                let mut r2 = r1.clone();
+                let (mut p, mut q) = (q0, q0);
+                for d in 0..14 {
+                    let sz = [Half::Lower, Half::Upper, Half::Upper, Half::Keep][d % 4];
+                    let mut tally = vv_fixed::Tally::default();
+                    p = ray_child_tallied(&p, sz, &u, &mut r1, &mut tally);
+                    r1.record_tally(u.coeff.id, &tally, u.coeff.fmt.overflow);
+                    q = child(&q, [Half::Keep, Half::Keep, sz], &u, &mut r2);
+                    assert_eq!(p, q, "{i} depth {d}");
+                }
+                assert_eq!(r1, r2, "{i}");
+            }
         }
     }
 
