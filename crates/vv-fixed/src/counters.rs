@@ -249,6 +249,17 @@ pub trait EventSink {
     #[inline(always)]
     fn record_tally(&mut self, _dp: DpId, _t: &Tally, _mode: Overflow) {}
 
+    /// Records `n` results of datapath `dp` that are exact, in range and already in its range
+    /// (words recorded before: a range is a max, a min and an OR, so a word seen again adds
+    /// nothing), by their count alone. Called only when [`EventSink::TALLIES`] is true; the
+    /// default hands the sink a tally of `n` such results.
+    #[inline(always)]
+    fn record_exact_ops(&mut self, dp: DpId, n: u64, mode: Overflow) {
+        let mut t = Tally::default();
+        t.add_exact(n, 0);
+        self.record_tally(dp, &t, mode);
+    }
+
     /// A function unit (LUT) evaluated `input` (a raw word of its input
     /// format) to `output` (a raw word of datapath `dp`'s format, before any
     /// clamp the datapath applies). Ignored by default; an observer can
@@ -324,6 +335,12 @@ impl<A: EventSink, B: EventSink> EventSink for (A, B) {
     }
 
     #[inline]
+    fn record_exact_ops(&mut self, dp: DpId, n: u64, mode: Overflow) {
+        self.0.record_exact_ops(dp, n, mode);
+        self.1.record_exact_ops(dp, n, mode);
+    }
+
+    #[inline]
     fn lut(&mut self, dp: DpId, input: i128, output: i128) {
         self.0.lut(dp, input, output);
         self.1.lut(dp, input, output);
@@ -348,6 +365,11 @@ impl<T: EventSink + ?Sized> EventSink for &mut T {
     #[inline]
     fn record_tally(&mut self, dp: DpId, t: &Tally, mode: Overflow) {
         (**self).record_tally(dp, t, mode);
+    }
+
+    #[inline(always)]
+    fn record_exact_ops(&mut self, dp: DpId, n: u64, mode: Overflow) {
+        (**self).record_exact_ops(dp, n, mode);
     }
 
     #[inline]
@@ -660,12 +682,41 @@ impl EventSink for DatapathRegistry {
             s.range.merge(&t.range);
         }
     }
+
+    #[inline(always)]
+    fn record_exact_ops(&mut self, dp: DpId, n: u64, _mode: Overflow) {
+        if let Some(s) = self.slots.get_mut(dp.0 as usize) {
+            s.counters.record_exact(n, 0);
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::format::Rounding;
+
+    /// Counting results that repeat recorded words by their number alone leaves a registry
+    /// (and a counter set) as recording the words again does.
+    #[test]
+    fn exact_ops_count_like_repeated_words() {
+        let mut reg = DatapathRegistry::new();
+        let d = reg.register("d", QFormat::signed(16, 4)).unwrap();
+        let st = Status::default();
+        for w in [5i128, -300] {
+            reg.record(d.id, w, st, Overflow::Saturate);
+        }
+        let (mut by_ops, mut by_words) = (reg.clone(), reg.clone());
+        by_ops.record_exact_ops(d.id, 3, Overflow::Saturate);
+        for w in [5i128, -300, 5] {
+            by_words.record(d.id, w, st, Overflow::Saturate);
+        }
+        assert_eq!(by_ops, by_words);
+        assert_eq!(by_ops.counters(d.id).unwrap().ops, 5);
+        let mut c = DpCounters::default();
+        c.record_exact_ops(d.id, 4, Overflow::Wrap);
+        assert_eq!((c.ops, c.inexact, c.overflows), (4, 0, 0));
+    }
 
     #[test]
     fn counting_through_a_registry() {

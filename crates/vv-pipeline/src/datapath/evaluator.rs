@@ -1089,8 +1089,8 @@ fn free_form_range_tallied<S: EventSink>(
         && bf.min_raw() >= pf.min_raw()
         && bf.max_raw() <= pf.max_raw();
     let mut zero_adds = 0u64;
-    for (i, &(flo, fhi)) in factors.iter().enumerate() {
-        let (l, h) = bounds_widened(&q[i + 1], widen, u, sink);
+    for (i, pq) in q[1..=factors.len()].iter().enumerate() {
+        let (l, h) = bounds_widened(pq, widen, u, sink);
         if l <= 0 && h <= 0 {
             if aligned {
                 zero_adds += 2;
@@ -1103,7 +1103,7 @@ fn free_form_range_tallied<S: EventSink>(
                 continue;
             }
         }
-        let k = q[i + 1].exp;
+        let (k, (flo, fhi)) = (pq.exp, factors[i]);
         let (tl, th) = if l <= 0 && h <= 0 {
             (0, 0)
         } else if !flo.is_negative() {
@@ -1123,9 +1123,7 @@ fn free_form_range_tallied<S: EventSink>(
         aligned = true;
     }
     if zero_adds > 0 {
-        let mut t = vv_fixed::Tally::default();
-        t.add_exact(zero_adds, 0);
-        sink.record_tally(u.pert_align.id, &t, pf.overflow);
+        sink.record_exact_ops(u.pert_align.id, zero_adds, pf.overflow);
     }
     (lo, hi)
 }
