@@ -430,6 +430,52 @@ pub fn child_tallied<S: EventSink>(
     finish_or(&out, or, q.exp, err, u, sink)
 }
 
+/// [`child_tallied`] of a pixel ray's quadric (`centre_ray`: only A_zz, b_z and c non-zero)
+/// for a child that keeps x and y (`sz` the z half), as a counting sink's expansion of a pixel
+/// node makes it: the other seven words are 0 before and after (exact products of 0, which
+/// round to 0 and leave a range as it was), so only the three words are formed and rounded,
+/// and the ten are counted. The same quadric and report as [`child`]; a quadric that is not a
+/// ray, a word that overflows or an i128 datapath takes [`child`].
+#[inline]
+pub fn ray_child_tallied<S: EventSink>(
+    q: &FxQuadric,
+    sz: Half,
+    u: &Units,
+    sink: &mut S,
+    tally: &mut vv_fixed::Tally,
+) -> FxQuadric {
+    debug_assert!(S::TALLIES);
+    let halves = [Half::Keep, Half::Keep, sz];
+    let (a, b) = (&q.a, &q.b);
+    if !u.ops.child64 || (a[0] | a[1] | a[3] | a[4] | a[5] | b[0] | b[1]) != 0 {
+        return child(q, halves, u, sink);
+    }
+    let s = match sz {
+        Half::Keep => 0i64,
+        Half::Lower => -1,
+        Half::Upper => 1,
+    };
+    let sh = (sz != Half::Keep) as u32;
+    // As `child_i64` forms them: A'_zz, b'_z (t_z = 2σ_z·A_zz) and c'.
+    let t = a[2] * s;
+    let exact = [
+        (a[2] * 8) >> (2 * sh),
+        ((t + b[2]) * 8) >> sh,
+        q.c * 8 + s * 2 * (t + 2 * b[2]),
+    ];
+    let mut w = [0i64; 3];
+    let Some(inexact) = u.ops.child_round.apply_words(&exact, &mut w) else {
+        return child(q, halves, u, sink);
+    };
+    // The inexact words' count (each weighs 1 in the error bound): a 3-bit mask's ones.
+    let n = (0xE994u32 >> (2 * inexact)) & 3;
+    tally.add_exact(10, n as u64);
+    tally.record_range(&w);
+    let or = w.iter().fold(0u64, |m, &x| m | x.unsigned_abs());
+    let out = [0, 0, w[0], 0, 0, 0, 0, 0, w[1], w[2]];
+    finish_or(&out, or, q.exp, q.err + n as u64, u, sink)
+}
+
 /// Adds the shared A' words of `s` to `tally`'s range if a [`child_tallied`] used them.
 #[inline]
 pub fn record_shared_range(s: &SharedA, tally: &mut vv_fixed::Tally) {
@@ -533,6 +579,22 @@ pub fn nominal_bounds<S: EventSink>(q: &FxQuadric, u: &Units, sink: &mut S) -> (
     bounds_widened(q, false, u, sink)
 }
 
+/// The exact adder tree of [`bounds_widened`] on i64 words (`Ops::child64`): coefficient
+/// words of at most 57 bits beside the sign and err ≤ 2^60, so every sum is under 2^62 in
+/// magnitude and the same sums as on i128 words.
+#[inline(always)]
+fn bounds_sums64(q: &FxQuadric, widen: bool) -> (i64, i64) {
+    let a = &q.a;
+    let mut spread = q.b[0].abs() + q.b[1].abs() + q.b[2].abs();
+    spread += 2 * (a[3].abs() + a[4].abs() + a[5].abs());
+    if widen {
+        spread += q.err as i64;
+    }
+    let neg = a[0].min(0) + a[1].min(0) + a[2].min(0);
+    let pos = a[0].max(0) + a[1].max(0) + a[2].max(0);
+    (q.c + neg - spread, q.c + pos + spread)
+}
+
 /// [`bounds`] (`widen`) or [`nominal_bounds`] (not).
 #[inline(always)]
 pub fn bounds_widened<S: EventSink>(
@@ -542,17 +604,7 @@ pub fn bounds_widened<S: EventSink>(
     sink: &mut S,
 ) -> (i128, i128) {
     let (lo, hi) = if u.ops.child64 {
-        // Coefficient words of at most 57 bits beside the sign and err ≤ 2^60: every sum
-        // below is under 2^62 in magnitude, so the same sums on i64 words.
-        let a = &q.a;
-        let mut spread = q.b[0].abs() + q.b[1].abs() + q.b[2].abs();
-        spread += 2 * (a[3].abs() + a[4].abs() + a[5].abs());
-        if widen {
-            spread += q.err as i64;
-        }
-        let neg = a[0].min(0) + a[1].min(0) + a[2].min(0);
-        let pos = a[0].max(0) + a[1].max(0) + a[2].max(0);
-        let (lo, hi) = (q.c + neg - spread, q.c + pos + spread);
+        let (lo, hi) = bounds_sums64(q, widen);
         let d = &u.ops.bounds_dir;
         if let (Some((l, il)), Some((h, ih))) = (d.apply64(lo, false), d.apply64(hi, true)) {
             // Neither end overflowed: both counted in one step.
@@ -966,6 +1018,9 @@ pub fn free_form_range_widened<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> (i128, i128) {
+    if S::TALLIES {
+        return free_form_range_tallied(q, factors, widen, u, sink);
+    }
     let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
     if factors.is_empty() {
         return (lo, hi);
@@ -997,6 +1052,78 @@ pub fn free_form_range_widened<S: EventSink>(
         let add = if i == 0 { first } else { &next };
         lo = counted(&u.pert_align, add.apply(lo, tl, false), sink);
         hi = counted(&u.pert_align, add.apply(hi, th, true), sink);
+    }
+    (lo, hi)
+}
+
+/// [`free_form_range_widened`] for a sink that only counts (`EventSink::TALLIES`): the same
+/// words and the same report. A perturbation whose quadric is ≤ 0 over the node (R = 0 at
+/// both ends, the usual case: most perturbations are far from most nodes) adds zero to both
+/// running sums; once the sums are `pert_align` words (after the first adder, or at once
+/// when the first adder neither aligns nor rounds and the bounds word's range lies inside
+/// `pert_align`'s), adding zero gives the same word back, exact and in range, whose range
+/// is already recorded (a range is a max, a min and an OR). Such adds are only counted, all
+/// at once at the end of the call.
+#[inline(never)]
+fn free_form_range_tallied<S: EventSink>(
+    q: &[FxQuadric],
+    factors: &[(Factor, Factor)],
+    widen: bool,
+    u: &Units,
+    sink: &mut S,
+) -> (i128, i128) {
+    debug_assert!(S::TALLIES);
+    let (mut lo, mut hi) = bounds_widened(&q[0], widen, u, sink);
+    if factors.is_empty() {
+        return (lo, hi);
+    }
+    let k0 = q[0].exp;
+    let (bf, pf) = (u.bounds.fmt, u.pert_align.fmt);
+    let xf = bf.frac_bits as i32;
+    let first = &u.ops.pert_add;
+    let next = first.same_format();
+    // Whether the sums are pert_align words already recorded (so adding zero is a count).
+    let mut aligned = false;
+    let first_exact = first.is_plain()
+        && bf.signed
+        && bf.min_raw() >= pf.min_raw()
+        && bf.max_raw() <= pf.max_raw();
+    let mut zero_adds = 0u64;
+    for (i, pq) in q[1..=factors.len()].iter().enumerate() {
+        let (l, h) = bounds_widened(pq, widen, u, sink);
+        if l <= 0 && h <= 0 {
+            if aligned {
+                zero_adds += 2;
+                continue;
+            }
+            if first_exact {
+                // lo + 0 = lo, in pert_align's range and exact: counted as the adder counts.
+                sink.record_words(u.pert_align.id, &[lo as i64, hi as i64], 0, pf.overflow);
+                aligned = true;
+                continue;
+            }
+        }
+        let (k, (flo, fhi)) = (pq.exp, factors[i]);
+        let (tl, th) = if l <= 0 && h <= 0 {
+            (0, 0)
+        } else if !flo.is_negative() {
+            (
+                perturbation_term(l, xf, k, flo, false, k0, u, sink),
+                perturbation_term(h, xf, k, fhi, true, k0, u, sink),
+            )
+        } else {
+            (
+                perturbation_term(h, xf, k, flo, false, k0, u, sink),
+                perturbation_term(l, xf, k, fhi, true, k0, u, sink),
+            )
+        };
+        let add = if aligned { &next } else { first };
+        lo = counted(&u.pert_align, add.apply(lo, tl, false), sink);
+        hi = counted(&u.pert_align, add.apply(hi, th, true), sink);
+        aligned = true;
+    }
+    if zero_adds > 0 {
+        sink.record_exact_ops(u.pert_align.id, zero_adds, pf.overflow);
     }
     (lo, hi)
 }
@@ -1045,6 +1172,12 @@ impl AddDirected {
             max: out.max_raw(),
             out: *out,
         }
+    }
+
+    /// Whether it neither aligns nor rounds (the sum as it is when in range).
+    #[inline]
+    pub fn is_plain(&self) -> bool {
+        self.plain
     }
 
     /// `AddDirected::new(out, out)`: no alignment, no rounding.
@@ -1370,6 +1503,61 @@ mod tests {
             assert_eq!(treg.counters(u.coeff.id), reg.counters(u.coeff.id));
             assert_eq!(treg.range(u.coeff.id), reg.range(u.coeff.id));
             assert!(renorm || reg.counters(u.coeff.id).unwrap().overflows > 0);
+        }
+    }
+
+    /// The pixel ray's child update of a counting expansion leaves the quadric and the
+    /// registry of `child`, with and without renormalisation, where words overflow (the
+    /// fallback) and for a quadric that is not a ray.
+    #[test]
+    fn ray_child_equals_child() {
+        for (renorm, narrow) in [(true, false), (false, false), (true, true), (false, true)] {
+            let mut arch = if narrow {
+                ArchConfig::narrow()
+            } else {
+                ArchConfig::baseline()
+            };
+            arch.datapath.renormalise = renorm;
+            let (u, reg) = units(&arch);
+            for (i, l) in [
+                LocalQuadric {
+                    a: [1.0, 2.0, 3.5, 0.5, -0.25, 0.75],
+                    b: [1.0, -3.0, 2.25],
+                    c: -1.5,
+                },
+                LocalQuadric {
+                    a: [0.0, 0.0, -90.0, 0.0, 0.0, 0.0],
+                    b: [0.0, 0.0, 90.0],
+                    c: 90.0,
+                },
+                LocalQuadric {
+                    a: [0.0, 0.0, 1e-3, 0.0, 0.0, 0.0],
+                    b: [0.0, 0.0, -7.0],
+                    c: 0.3,
+                },
+            ]
+            .iter()
+            .enumerate()
+            {
+                let mut r1 = reg.clone();
+                let q0 = quantise(l, &u, &mut r1);
+                let q0 = if i == 0 && narrow {
+                    q0
+                } else {
+                    centre_ray(&q0)
+                };
+                let mut r2 = r1.clone();
+                let (mut p, mut q) = (q0, q0);
+                for d in 0..14 {
+                    let sz = [Half::Lower, Half::Upper, Half::Upper, Half::Keep][d % 4];
+                    let mut tally = vv_fixed::Tally::default();
+                    p = ray_child_tallied(&p, sz, &u, &mut r1, &mut tally);
+                    r1.record_tally(u.coeff.id, &tally, u.coeff.fmt.overflow);
+                    q = child(&q, [Half::Keep, Half::Keep, sz], &u, &mut r2);
+                    assert_eq!(p, q, "{i} depth {d}");
+                }
+                assert_eq!(r1, r2, "{i}");
+            }
         }
     }
 
@@ -1977,6 +2165,11 @@ mod fast_equals_exact {
                 let b = exact::free_form_range_widened(&q, &factors, widen, &u, &mut slow);
                 prop_assert_eq!(a, b);
                 prop_assert_eq!(&fast, &slow);
+                // A counting sink takes the tallied path: the same words and report.
+                let (mut tallied, mut each) = (reg.clone(), reg.clone());
+                prop_assert_eq!(free_form_range_widened(&q, &factors, widen, &u, &mut tallied), a);
+                prop_assert_eq!(free_form_range_widened(&q, &factors, widen, &u, &mut EachWord(&mut each)), a);
+                prop_assert_eq!(tallied, each);
             }
         }
     }
@@ -1985,6 +2178,15 @@ mod fast_equals_exact {
         let mut reg = DatapathRegistry::new();
         let u = Units::new(&arch.datapath, &mut reg).unwrap();
         (u, reg)
+    }
+
+    /// A registry fed one event at a time (not `TALLIES`): the word-by-word paths.
+    struct EachWord<'a>(&'a mut DatapathRegistry);
+
+    impl EventSink for EachWord<'_> {
+        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, mode: Overflow) {
+            self.0.record(dp, raw, st, mode);
+        }
     }
 
     fn arb_local() -> impl Strategy<Value = vv_ref::LocalQuadric> {
