@@ -177,6 +177,9 @@ pub struct Ops {
     pub mix64: Option<texture::Mix64>,
     /// A textured medium on `i64` words (`texture::Medium64`); None: on the operations above.
     pub medium64: Option<texture::Medium64>,
+    /// The shader's fixed-format operations, prepared (`shader::ShadeOps`); None: the shader
+    /// calls `vv_fixed::arith` at each site.
+    pub shade: Option<shader::ShadeOps>,
 }
 
 impl Ops {
@@ -233,6 +236,7 @@ impl Ops {
             blend64: accumulator::Blend64::new(&c.transparency, &c.opacity, &c.colour),
             mix64: texture::Mix64::new(&c.extinction, &c.colour, &c.wcolour, &c.sigma_recip),
             medium64: None,
+            shade: Some(shader::ShadeOps::new(c)),
         }
     }
 }

@@ -24,10 +24,95 @@ use super::evaluator::{self as ev, FxQuadric};
 use super::{accumulator, counted, quant, scaled, Units};
 use glam::{DMat4, DVec3, DVec4};
 use vv_fixed::lut::FunctionUnit;
-use vv_fixed::{arith, EventSink, NoCount, QFormat};
+use vv_fixed::prep::{Add, Mul, Requant};
+use vv_fixed::{arith, EventSink, NoCount, QFormat, Status};
 use vv_ref::screen::ScreenObject;
 use vv_ref::LocalQuadric;
 use vv_scene::{Light, Material, Object, Scene};
+
+/// The shader's operations at fixed formats, prepared once from the datapath formats
+/// (`vv_fixed::prep`: the 64-bit path, the shifts and the result range decided at setup),
+/// named by site; each returns what the `vv_fixed::arith` call with the same formats
+/// returns. The sites whose binary points depend on the hit (the leading-zero shifts, the
+/// gradient's and the perturbation terms' alignment) stay on `arith`.
+#[derive(Debug, Clone, Copy)]
+pub struct ShadeOps {
+    /// Ray: (pixel centre, one fraction bit) × shade_pos, shade_pos + shade_pos.
+    ray_mul: Mul,
+    ray_add: Add,
+    /// Normal·normal (2 × normal fraction bits) → normal; normal × rsqrt → normal.
+    dot: Requant,
+    rsqrt_mul: Mul,
+    /// Kᵀ·G (normal + grad fraction bits) → grad; grad + grad (free-form terms).
+    world: Requant,
+    grad_add: Add,
+    /// Point light: depth × shade_pos → shade_pos, shade_pos − shade_pos.
+    light_mul: Mul,
+    light_sub: Add,
+    /// Phong: colour × normal → colour, colour + colour, the reflected vector's
+    /// 2(n·l)n − l (2 × normal fraction bits) → normal, spec_log × spec_log.
+    colour_mul: Mul,
+    colour_add: Add,
+    reflect: Requant,
+    spec_mul: Mul,
+}
+
+impl ShadeOps {
+    pub fn new(c: &crate::arch::DatapathConfig) -> ShadeOps {
+        let nfb = c.normal.frac_bits as i32;
+        let gfb = c.grad.frac_bits as i32;
+        ShadeOps {
+            ray_mul: Mul::new(&QFormat::signed(40, 1), &c.shade_pos, &c.shade_pos),
+            ray_add: Add::new(&c.shade_pos, &c.shade_pos, &c.shade_pos),
+            dot: super::scaled_op(2 * nfb, &c.normal),
+            rsqrt_mul: Mul::new(&c.normal, &c.rsqrt, &c.normal),
+            world: super::scaled_op(nfb + gfb, &c.grad),
+            grad_add: Add::new(&c.grad, &c.grad, &c.grad),
+            light_mul: Mul::new(&c.depth, &c.shade_pos, &c.shade_pos),
+            light_sub: Add::new(&c.shade_pos, &c.shade_pos, &c.shade_pos),
+            colour_mul: Mul::new(&c.colour, &c.normal, &c.colour),
+            colour_add: Add::new(&c.colour, &c.colour, &c.colour),
+            reflect: super::scaled_op(2 * nfb, &c.normal),
+            spec_mul: Mul::new(&c.spec_log, &c.spec_log, &c.spec_log),
+        }
+    }
+}
+
+/// `arith::mul` at a site: prepared when `p` is given.
+#[inline(always)]
+fn mul_at(
+    p: Option<&Mul>,
+    a: i128,
+    fa: &QFormat,
+    b: i128,
+    fb: &QFormat,
+    out: &QFormat,
+) -> (i128, Status) {
+    match p {
+        Some(m) => m.apply(a, b),
+        None => arith::mul(a, fa, b, fb, out),
+    }
+}
+
+/// `arith::add` (`sub`: `arith::sub`) at a site: prepared when `p` is given.
+#[inline(always)]
+fn add_at(p: Option<&Add>, a: i128, b: i128, f: &QFormat, sub: bool) -> (i128, Status) {
+    match (p, sub) {
+        (Some(o), false) => o.apply(a, b),
+        (Some(o), true) => o.sub(a, b),
+        (None, false) => arith::add(a, f, b, f, f),
+        (None, true) => arith::sub(a, f, b, f, f),
+    }
+}
+
+/// [`scaled`] at a site of fixed `frac`: prepared when `p` is given.
+#[inline(always)]
+fn scaled_at(p: Option<&Requant>, v: i128, frac: i32, out: &QFormat) -> (i128, Status) {
+    match p {
+        Some(r) => r.apply(v),
+        None => scaled(v, frac, out),
+    }
+}
 
 /// A positive scale factor m·2^(e − p) with m a shade_pert word in [½, 1) (p its fraction
 /// bits), and a sign; m = 0 is zero.
@@ -328,40 +413,64 @@ fn gradient<S: EventSink>(
 }
 
 /// v·w of two normal-word vectors, exact then rounded once into the normal word.
-fn dot<S: EventSink>(a: [i128; 3], b: [i128; 3], u: &Units, sink: &mut S) -> i128 {
+fn dot<S: EventSink>(
+    a: [i128; 3],
+    b: [i128; 3],
+    o: Option<&ShadeOps>,
+    u: &Units,
+    sink: &mut S,
+) -> i128 {
     let nf = u.normal.fmt;
     let s = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    counted(&u.normal, scaled(s, 2 * nf.frac_bits as i32, &nf), sink)
+    counted(
+        &u.normal,
+        scaled_at(o.map(|o| &o.dot), s, 2 * nf.frac_bits as i32, &nf),
+        sink,
+    )
 }
 
 /// A vector (any raw words of one format) normalised: a leading-zero shift puts its largest
 /// entry in [½, 1) of the normal word, then v·(1/√(v·v)). None for the zero vector.
-fn normalise<S: EventSink>(v: [i128; 3], u: &Units, sink: &mut S) -> Option<[i128; 3]> {
+fn normalise<S: EventSink>(
+    v: [i128; 3],
+    o: Option<&ShadeOps>,
+    u: &Units,
+    sink: &mut S,
+) -> Option<[i128; 3]> {
     let b = v.iter().map(|&c| bitlen(c)).max().unwrap_or(0);
     if b == 0 {
         return None;
     }
     let nf = u.normal.fmt;
     let w = v.map(|c| counted(&u.normal, scaled(c, b, &nf), sink));
-    let nn = dot(w, w, u, sink);
+    let nn = dot(w, w, o, u, sink);
     let (r, st) = u.rsqrt_unit.eval_raw(nn);
     u.rsqrt.count(r, st, sink);
     sink.lut(u.rsqrt.id, nn, r);
     let rf = u.rsqrt.fmt;
-    Some(w.map(|c| counted(&u.normal, arith::mul(c, &nf, r, &rf, &nf), sink)))
+    let m = o.map(|o| &o.rsqrt_mul);
+    Some(w.map(|c| counted(&u.normal, mul_at(m, c, &nf, r, &rf, &nf), sink)))
 }
 
 /// The pixel ray's direction per unit eye depth (shade_pos words).
-fn ray<S: EventSink>(sc: &ShadeConst, x: u32, y: u32, u: &Units, sink: &mut S) -> [i128; 3] {
+fn ray<S: EventSink>(
+    sc: &ShadeConst,
+    x: u32,
+    y: u32,
+    o: Option<&ShadeOps>,
+    u: &Units,
+    sink: &mut S,
+) -> [i128; 3] {
     let f = u.shade_pos.fmt;
     let half = QFormat::signed(40, 1);
     let (sx, sy) = (2 * x as i128 + 1, 2 * y as i128 + 1);
+    let (pm, pa) = (o.map(|o| &o.ray_mul), o.map(|o| &o.ray_add));
     let mut r = [0; 3];
     for k in 0..3 {
-        let a = counted(&u.shade_pos, arith::mul(sx, &half, sc.rx[k], &f, &f), sink);
-        let b = counted(&u.shade_pos, arith::mul(sy, &half, sc.ry[k], &f, &f), sink);
-        let s = counted(&u.shade_pos, arith::add(sc.r0[k], &f, a, &f, &f), sink);
-        r[k] = counted(&u.shade_pos, arith::add(s, &f, b, &f, &f), sink);
+        let a = counted(&u.shade_pos, mul_at(pm, sx, &half, sc.rx[k], &f, &f), sink);
+        let b = counted(&u.shade_pos, mul_at(pm, sy, &half, sc.ry[k], &f, &f), sink);
+        let s = counted(&u.shade_pos, add_at(pa, sc.r0[k], a, &f, false), sink);
+        r[k] = counted(&u.shade_pos, add_at(pa, s, b, &f, false), sink);
     }
     r
 }
@@ -372,6 +481,7 @@ fn world_normal<S: EventSink>(
     sc: &ShadeConst,
     ob: &ObjShade,
     h: &Hit,
+    o: Option<&ShadeOps>,
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
@@ -436,7 +546,8 @@ fn world_normal<S: EventSink>(
             for k in 0..4 {
                 let v = counted(&u.grad, scaled(g[k] * f.m, p + (e_max - f.e), &gfmt), sink);
                 let v = if f.neg { -v } else { v };
-                gsum[k] = counted(&u.grad, arith::add(gsum[k], &gfmt, v, &gfmt, &gfmt), sink);
+                let pa = o.map(|o| &o.grad_add);
+                gsum[k] = counted(&u.grad, add_at(pa, gsum[k], v, &gfmt, false), sink);
             }
         }
     }
@@ -444,7 +555,11 @@ fn world_normal<S: EventSink>(
     let nf = u.normal.fmt.frac_bits as i32;
     sc.k.map(|row| {
         let s: i128 = (0..4).map(|i| row[i] * gsum[i]).sum();
-        counted(&u.grad, scaled(-s, nf + gfr, &gfmt), sink)
+        counted(
+            &u.grad,
+            scaled_at(o.map(|o| &o.world), -s, nf + gfr, &gfmt),
+            sink,
+        )
     })
 }
 
@@ -456,22 +571,35 @@ pub fn shade<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
+    shade_with(sc, ob, h, u.ops.shade.as_ref(), u, sink)
+}
+
+/// [`shade`] on the prepared operations `o`, or on the `arith` calls when None.
+fn shade_with<S: EventSink>(
+    sc: &ShadeConst,
+    ob: &ObjShade,
+    h: Hit,
+    o: Option<&ShadeOps>,
+    u: &Units,
+    sink: &mut S,
+) -> [i128; 3] {
     let nf = u.normal.fmt;
     let cf = u.colour.fmt;
     let one = 1i128 << nf.frac_bits;
-    let dir = ray(sc, h.x, h.y, u, sink);
-    let v = normalise(dir.map(|c| -c), u, sink).unwrap_or([0, 0, one]);
-    let n = normalise(world_normal(sc, ob, &h, u, sink), u, sink).unwrap_or(v);
-    let n = if dot(n, v, u, sink) < 0 {
+    let dir = ray(sc, h.x, h.y, o, u, sink);
+    let v = normalise(dir.map(|c| -c), o, u, sink).unwrap_or([0, 0, one]);
+    let n = normalise(world_normal(sc, ob, &h, o, u, sink), o, u, sink).unwrap_or(v);
+    let n = if dot(n, v, o, u, sink) < 0 {
         n.map(|c| -c)
     } else {
         n
     };
     let mut c = ob.amb;
+    let (cm, ca) = (o.map(|o| &o.colour_mul), o.map(|o| &o.colour_add));
     let add = |c: &mut [i128; 3], k: [i128; 3], t: i128, sink: &mut S| {
         for j in 0..3 {
-            let p = counted(&u.colour, arith::mul(k[j], &cf, t, &nf, &cf), sink);
-            c[j] = counted(&u.colour, arith::add(c[j], &cf, p, &cf, &cf), sink);
+            let p = counted(&u.colour, mul_at(cm, k[j], &cf, t, &nf, &cf), sink);
+            c[j] = counted(&u.colour, add_at(ca, c[j], p, &cf, false), sink);
         }
     };
     let pf = u.shade_pos.fmt;
@@ -483,18 +611,26 @@ pub fn shade<S: EventSink>(
                 for k in 0..3 {
                     let dd = counted(
                         &u.shade_pos,
-                        arith::mul(h.depth, &u.depth.fmt, dir[k], &pf, &pf),
+                        mul_at(
+                            o.map(|o| &o.light_mul),
+                            h.depth,
+                            &u.depth.fmt,
+                            dir[k],
+                            &pf,
+                            &pf,
+                        ),
                         sink,
                     );
-                    to[k] = counted(&u.shade_pos, arith::sub(rel[k], &pf, dd, &pf, &pf), sink);
+                    let ps = o.map(|o| &o.light_sub);
+                    to[k] = counted(&u.shade_pos, add_at(ps, rel[k], dd, &pf, true), sink);
                 }
-                match normalise(to, u, sink) {
+                match normalise(to, o, u, sink) {
                     Some(l) => l,
                     None => continue,
                 }
             }
         };
-        let ndl = dot(n, l, u, sink);
+        let ndl = dot(n, l, o, u, sink);
         if ndl <= 0 {
             continue;
         }
@@ -506,9 +642,13 @@ pub fn shade<S: EventSink>(
         let fr = nf.frac_bits as i32;
         let r = [0, 1, 2].map(|k| {
             let v = 2 * ndl * n[k] - (l[k] << fr);
-            counted(&u.normal, scaled(v, 2 * fr, &nf), sink)
+            counted(
+                &u.normal,
+                scaled_at(o.map(|o| &o.reflect), v, 2 * fr, &nf),
+                sink,
+            )
         });
-        let rv = dot(r, v, u, sink).clamp(0, one);
+        let rv = dot(r, v, o, u, sink).clamp(0, one);
         if rv <= 0 {
             continue;
         }
@@ -518,7 +658,14 @@ pub fn shade<S: EventSink>(
         sink.lut(u.spec_log.id, rv, lg);
         let a = counted(
             &u.spec_log,
-            arith::mul(lg, &sl, ob.shininess, &sl, &sl),
+            mul_at(
+                o.map(|o| &o.spec_mul),
+                lg,
+                &sl,
+                ob.shininess,
+                &sl,
+                &sl,
+            ),
             sink,
         );
         let (sp, st) = u.spec_exp2_unit.eval_raw(a);
@@ -542,6 +689,73 @@ mod tests {
         );
         let src = std::fs::read_to_string(path).unwrap();
         Scene::parse(&src, name, std::path::Path::new(""), Some((size, size))).unwrap()
+    }
+
+    /// The prepared shader ([`ShadeOps`]) gives the `arith` shader's colour and leaves the
+    /// same registry, on every shipped arch and on narrow shader words that round every way
+    /// and saturate or wrap, for hits all over the screen and at any depth (quadrics with a
+    /// point light and specular highlights, free forms with perturbation terms).
+    #[test]
+    fn prepared_shader_is_the_arith_shader() {
+        use vv_fixed::{Overflow, Rounding};
+        let mut archs = crate::datapath::accumulator::tests::kernel_archs();
+        for (r, o) in [
+            (Rounding::HalfUp, Overflow::Saturate),
+            (Rounding::HalfEven, Overflow::Wrap),
+            (Rounding::Truncate, Overflow::Wrap),
+        ] {
+            let mut a = ArchConfig::narrow();
+            let d = &mut a.datapath;
+            let f = |t, fr| QFormat::signed(t, fr).with_rounding(r).with_overflow(o);
+            (d.normal, d.shade_pos, d.grad) = (f(12, 10), f(12, 6), f(20, 8));
+            d.colour = QFormat::unsigned(8, 6).with_rounding(r).with_overflow(o);
+            archs.push(a);
+        }
+        let scenes = [scene("quadrics", 32), scene("freeform", 32)];
+        let (mut overflows, mut shaded) = (0, 0);
+        for arch in &archs {
+            let (mut ra, mut rb) = (DatapathRegistry::new(), DatapathRegistry::new());
+            let fast = Units::new(&arch.datapath, &mut ra).unwrap();
+            let mut slow = Units::new(&arch.datapath, &mut rb).unwrap();
+            assert!(fast.ops.shade.is_some());
+            slow.ops.shade = None;
+            for s in &scenes {
+                let objects = vv_ref::screen::screen_objects(s);
+                let levels = vv_ref::screen::levels(32, 32);
+                let sa = frame_const(s, levels, &fast, &mut ra);
+                let sb = frame_const(s, levels, &slow, &mut rb);
+                assert_eq!(sa, sb);
+                for (id, o) in s.objects.iter().enumerate() {
+                    let oa = object_const(s, o, &objects[id], levels, &fast, &mut ra);
+                    let ob = object_const(s, o, &objects[id], levels, &slow, &mut rb);
+                    for i in 0..300u64 {
+                        let mut z = (i * 31 + id as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                        z = (z ^ (z >> 29)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                        let bits = 4 + (z % 13) as u32;
+                        let dmax = fast.depth.fmt.max_raw();
+                        let h = Hit {
+                            x: (z >> 8) as u32 % 32,
+                            y: (z >> 16) as u32 % 32,
+                            z2: (z >> 24) % (2u64 << bits),
+                            depth_bits: bits,
+                            levels,
+                            depth: ((z >> 40) as i128 * 977) % (dmax + 1),
+                        };
+                        let a = shade(&sa, &oa, h, &fast, &mut ra);
+                        let b = shade(&sb, &ob, h, &slow, &mut rb);
+                        assert_eq!(a, b, "{h:?}");
+                        shaded += 1;
+                    }
+                }
+            }
+            assert_eq!(ra, rb);
+            overflows += ra
+                .iter()
+                .filter(|(n, _, _)| ["normal", "colour", "shade_pos", "grad"].contains(n))
+                .map(|(_, _, c)| c.overflows)
+                .sum::<u64>();
+        }
+        assert!(shaded > 0 && overflows > 0, "{shaded} {overflows}");
     }
 
     /// At points on the surfaces of quadrics and free forms, the fixed shader's normal and
