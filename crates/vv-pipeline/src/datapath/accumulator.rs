@@ -15,7 +15,8 @@
 use super::{counted, quant, Batch, Units};
 use vv_fixed::kern::{Round, Words};
 use vv_fixed::lut::FunctionUnit;
-use vv_fixed::{arith, EventSink, QFormat};
+use vv_fixed::prep::Mul;
+use vv_fixed::{arith, EventSink, QFormat, Status};
 use vv_scene::Camera;
 
 /// The linear-fractional depth map of eq. (4) as raw depth words:
@@ -79,14 +80,19 @@ pub(crate) fn eye_depth_in<S: EventSink>(
     let f = u.depth.fmt;
     let sz = z2 as i128;
     let o = &u.ops;
-    // The multiplier prepared for this depth resolution; any other takes the general path.
-    let mul = |m: i128| match o.depth_sz.get(depth_bits as usize) {
-        Some(p) => p.apply(m, sz),
-        None => arith::mul(m, &f, sz, &super::depth_sz_format(depth_bits), &f),
-    };
-    let a = n.count(mul(map.tt), sink);
+    // The multiplier prepared for this depth resolution (chosen once, inlined); any other
+    // takes the general path.
+    let p = o.depth_sz.get(depth_bits as usize);
+    #[inline(always)]
+    fn mul_sz(p: Option<&Mul>, m: i128, sz: i128, f: &QFormat, bits: u32) -> (i128, Status) {
+        match p {
+            Some(p) => p.apply(m, sz),
+            None => arith::mul(m, f, sz, &super::depth_sz_format(bits), f),
+        }
+    }
+    let a = n.count(mul_sz(p, map.tt, sz, &f, depth_bits), sink);
     let num = n.count(o.depth_sub.sub(a, map.zt), sink);
-    let b = n.count(mul(map.tz), sink);
+    let b = n.count(mul_sz(p, map.tz, sz, &f, depth_bits), sink);
     let den = n.count(o.depth_sub.sub(map.zz, b), sink);
     let (r, st) = u.recip_unit.eval_raw(den);
     u.recip.count(r, st, sink);

@@ -21,7 +21,7 @@
 //! perturbation amplitudes 3|fᵢ| as mantissa and exponent.
 
 use super::evaluator::{self as ev, FxQuadric};
-use super::{accumulator, counted, quant, scaled, Units};
+use super::{accumulator, counted, quant, scaled, Batch, Units};
 use glam::{DMat4, DVec3, DVec4};
 use vv_fixed::lut::FunctionUnit;
 use vv_fixed::prep::{Add, Mul, Requant};
@@ -76,6 +76,15 @@ impl ShadeOps {
             spec_mul: Mul::new(&c.spec_log, &c.spec_log, &c.spec_log),
         }
     }
+}
+
+/// The shader's words of one hit, per datapath, counted together (`super::Batch`: summed
+/// for a tallying sink and handed over once, each word as it comes for any other sink).
+struct Counts {
+    normal: Batch,
+    shade_pos: Batch,
+    grad: Batch,
+    colour: Batch,
 }
 
 /// `arith::mul` at a site: prepared when `p` is given.
@@ -381,7 +390,9 @@ fn gradient<S: EventSink>(
     q: &FxQuadric,
     uu: [i128; 3],
     fu: i32,
+    prep: bool,
     u: &Units,
+    cn: &mut Counts,
     sink: &mut S,
 ) -> ([i128; 4], i128) {
     // The coefficient words widened: the products below are exact on i128.
@@ -393,22 +404,25 @@ fn gradient<S: EventSink>(
     // Exact: A·u at cf + fu fraction bits.
     let au = rows.map(|r| r[0] * uu[0] + r[1] * uu[1] + r[2] * uu[2]);
     let bu = qb[0] * uu[0] + qb[1] * uu[1] + qb[2] * uu[2];
+    // The four gradient roundings share one binary point: prepared once (`prep`).
+    let r = prep.then(|| super::scaled_op(cf + fu + 1, &gf));
     let mut g = [0; 4];
     for k in 0..3 {
         // A·u + b/2 at cf + fu + 1.
         let v = 2 * au[k] + (qb[k] << fu);
-        g[k] = counted(&u.grad, scaled(v, cf + fu + 1, &gf), sink);
+        g[k] = cn
+            .grad
+            .count(scaled_at(r.as_ref(), v, cf + fu + 1, &gf), sink);
     }
     // b·u/2 + c at cf + fu + 1.
-    g[3] = counted(
-        &u.grad,
-        scaled(bu + (qc << (fu + 1)), cf + fu + 1, &gf),
-        sink,
-    );
+    let v = bu + (qc << (fu + 1));
+    g[3] = cn
+        .grad
+        .count(scaled_at(r.as_ref(), v, cf + fu + 1, &gf), sink);
     // uᵀAu + b·u + c at cf + 2fu.
     let uau = au[0] * uu[0] + au[1] * uu[1] + au[2] * uu[2];
     let val = uau + (bu << fu) + (qc << (2 * fu));
-    let qv = counted(&u.grad, scaled(val, cf + 2 * fu, &gf), sink);
+    let qv = cn.grad.count(scaled(val, cf + 2 * fu, &gf), sink);
     (g, qv)
 }
 
@@ -418,12 +432,12 @@ fn dot<S: EventSink>(
     b: [i128; 3],
     o: Option<&ShadeOps>,
     u: &Units,
+    cn: &mut Counts,
     sink: &mut S,
 ) -> i128 {
     let nf = u.normal.fmt;
     let s = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    counted(
-        &u.normal,
+    cn.normal.count(
         scaled_at(o.map(|o| &o.dot), s, 2 * nf.frac_bits as i32, &nf),
         sink,
     )
@@ -435,6 +449,7 @@ fn normalise<S: EventSink>(
     v: [i128; 3],
     o: Option<&ShadeOps>,
     u: &Units,
+    cn: &mut Counts,
     sink: &mut S,
 ) -> Option<[i128; 3]> {
     let b = v.iter().map(|&c| bitlen(c)).max().unwrap_or(0);
@@ -442,14 +457,21 @@ fn normalise<S: EventSink>(
         return None;
     }
     let nf = u.normal.fmt;
-    let w = v.map(|c| counted(&u.normal, scaled(c, b, &nf), sink));
-    let nn = dot(w, w, o, u, sink);
+    // The leading-zero shift, prepared once for the three entries.
+    let w = match o {
+        Some(_) => {
+            let r = super::scaled_op(b, &nf);
+            v.map(|c| cn.normal.count(r.apply(c), sink))
+        }
+        None => v.map(|c| cn.normal.count(scaled(c, b, &nf), sink)),
+    };
+    let nn = dot(w, w, o, u, cn, sink);
     let (r, st) = u.rsqrt_unit.eval_raw(nn);
     u.rsqrt.count(r, st, sink);
     sink.lut(u.rsqrt.id, nn, r);
     let rf = u.rsqrt.fmt;
     let m = o.map(|o| &o.rsqrt_mul);
-    Some(w.map(|c| counted(&u.normal, mul_at(m, c, &nf, r, &rf, &nf), sink)))
+    Some(w.map(|c| cn.normal.count(mul_at(m, c, &nf, r, &rf, &nf), sink)))
 }
 
 /// The pixel ray's direction per unit eye depth (shade_pos words).
@@ -459,6 +481,7 @@ fn ray<S: EventSink>(
     y: u32,
     o: Option<&ShadeOps>,
     u: &Units,
+    cn: &mut Counts,
     sink: &mut S,
 ) -> [i128; 3] {
     let f = u.shade_pos.fmt;
@@ -467,10 +490,14 @@ fn ray<S: EventSink>(
     let (pm, pa) = (o.map(|o| &o.ray_mul), o.map(|o| &o.ray_add));
     let mut r = [0; 3];
     for k in 0..3 {
-        let a = counted(&u.shade_pos, mul_at(pm, sx, &half, sc.rx[k], &f, &f), sink);
-        let b = counted(&u.shade_pos, mul_at(pm, sy, &half, sc.ry[k], &f, &f), sink);
-        let s = counted(&u.shade_pos, add_at(pa, sc.r0[k], a, &f, false), sink);
-        r[k] = counted(&u.shade_pos, add_at(pa, s, b, &f, false), sink);
+        let a = cn
+            .shade_pos
+            .count(mul_at(pm, sx, &half, sc.rx[k], &f, &f), sink);
+        let b = cn
+            .shade_pos
+            .count(mul_at(pm, sy, &half, sc.ry[k], &f, &f), sink);
+        let s = cn.shade_pos.count(add_at(pa, sc.r0[k], a, &f, false), sink);
+        r[k] = cn.shade_pos.count(add_at(pa, s, b, &f, false), sink);
     }
     r
 }
@@ -483,6 +510,7 @@ fn world_normal<S: EventSink>(
     h: &Hit,
     o: Option<&ShadeOps>,
     u: &Units,
+    cn: &mut Counts,
     sink: &mut S,
 ) -> [i128; 3] {
     // U at fu fraction bits: u_x = (2x + 1 − 2^L)/2^L, u_z = (z2 − 2^Z)/2^Z, both exact.
@@ -496,14 +524,14 @@ fn world_normal<S: EventSink>(
     ];
     let gfmt = u.grad.fmt;
     let gfr = gfmt.frac_bits as i32;
-    let (g0, _) = gradient(&ob.q[0], uu, fu, u, sink);
+    let (g0, _) = gradient(&ob.q[0], uu, fu, o.is_some(), u, cn, sink);
     let mut gsum = g0;
     if !ob.amp.is_empty() {
         // Factors: w⁻⁴·2^(−e₀) for the base, 3fᵢ·qᵢ²·2^(−3eᵢ) per perturbation inside its
         // quadric; each term G·m·2^(e − E), E the largest exponent.
         let nf = u.normal.fmt.frac_bits as i32;
         let sraw = sc.g[0] * uu[0] + sc.g[1] * uu[1] + sc.g[2] * uu[2] + (sc.g[3] << fu);
-        let s = counted(&u.grad, scaled(sraw, nf + fu, &gfmt), sink);
+        let s = cn.grad.count(scaled(sraw, nf + fu, &gfmt), sink);
         let ms = mant_of_raw(s.max(1), gfr, u, sink);
         let s2 = mant_mul(ms, ms, u, sink);
         let mut base = mant_mul(s2, s2, u, sink);
@@ -521,7 +549,7 @@ fn world_normal<S: EventSink>(
         let mut n = 1;
         for (i, &a) in ob.amp.iter().enumerate() {
             let qi = &ob.q[i + 1];
-            let (gi, qv) = gradient(qi, uu, fu, u, sink);
+            let (gi, qv) = gradient(qi, uu, fu, o.is_some(), u, cn, sink);
             if qv <= 0 || a.m == 0 {
                 continue;
             }
@@ -544,10 +572,12 @@ fn world_normal<S: EventSink>(
                 continue;
             }
             for k in 0..4 {
-                let v = counted(&u.grad, scaled(g[k] * f.m, p + (e_max - f.e), &gfmt), sink);
+                let v = cn
+                    .grad
+                    .count(scaled(g[k] * f.m, p + (e_max - f.e), &gfmt), sink);
                 let v = if f.neg { -v } else { v };
                 let pa = o.map(|o| &o.grad_add);
-                gsum[k] = counted(&u.grad, add_at(pa, gsum[k], v, &gfmt, false), sink);
+                gsum[k] = cn.grad.count(add_at(pa, gsum[k], v, &gfmt, false), sink);
             }
         }
     }
@@ -555,11 +585,8 @@ fn world_normal<S: EventSink>(
     let nf = u.normal.fmt.frac_bits as i32;
     sc.k.map(|row| {
         let s: i128 = (0..4).map(|i| row[i] * gsum[i]).sum();
-        counted(
-            &u.grad,
-            scaled_at(o.map(|o| &o.world), -s, nf + gfr, &gfmt),
-            sink,
-        )
+        cn.grad
+            .count(scaled_at(o.map(|o| &o.world), -s, nf + gfr, &gfmt), sink)
     })
 }
 
@@ -583,23 +610,49 @@ fn shade_with<S: EventSink>(
     u: &Units,
     sink: &mut S,
 ) -> [i128; 3] {
+    let mut counts = Counts {
+        normal: Batch::new(&u.normal),
+        shade_pos: Batch::new(&u.shade_pos),
+        grad: Batch::new(&u.grad),
+        colour: Batch::new(&u.colour),
+    };
+    let c = shade_in(sc, ob, h, o, u, &mut counts, sink);
+    counts.normal.done(sink);
+    counts.shade_pos.done(sink);
+    counts.grad.done(sink);
+    counts.colour.done(sink);
+    c
+}
+
+/// [`shade_with`], the shader's words counted in `cn`.
+#[inline(always)]
+fn shade_in<S: EventSink>(
+    sc: &ShadeConst,
+    ob: &ObjShade,
+    h: Hit,
+    o: Option<&ShadeOps>,
+    u: &Units,
+    cn: &mut Counts,
+    sink: &mut S,
+) -> [i128; 3] {
     let nf = u.normal.fmt;
     let cf = u.colour.fmt;
     let one = 1i128 << nf.frac_bits;
-    let dir = ray(sc, h.x, h.y, o, u, sink);
-    let v = normalise(dir.map(|c| -c), o, u, sink).unwrap_or([0, 0, one]);
-    let n = normalise(world_normal(sc, ob, &h, o, u, sink), o, u, sink).unwrap_or(v);
-    let n = if dot(n, v, o, u, sink) < 0 {
+    let dir = ray(sc, h.x, h.y, o, u, cn, sink);
+    let v = normalise(dir.map(|c| -c), o, u, cn, sink).unwrap_or([0, 0, one]);
+    let wn = world_normal(sc, ob, &h, o, u, cn, sink);
+    let n = normalise(wn, o, u, cn, sink).unwrap_or(v);
+    let n = if dot(n, v, o, u, cn, sink) < 0 {
         n.map(|c| -c)
     } else {
         n
     };
     let mut c = ob.amb;
     let (cm, ca) = (o.map(|o| &o.colour_mul), o.map(|o| &o.colour_add));
-    let add = |c: &mut [i128; 3], k: [i128; 3], t: i128, sink: &mut S| {
+    let add = |c: &mut [i128; 3], k: [i128; 3], t: i128, cn: &mut Counts, sink: &mut S| {
         for j in 0..3 {
-            let p = counted(&u.colour, mul_at(cm, k[j], &cf, t, &nf, &cf), sink);
-            c[j] = counted(&u.colour, add_at(ca, c[j], p, &cf, false), sink);
+            let p = cn.colour.count(mul_at(cm, k[j], &cf, t, &nf, &cf), sink);
+            c[j] = cn.colour.count(add_at(ca, c[j], p, &cf, false), sink);
         }
     };
     let pf = u.shade_pos.fmt;
@@ -609,8 +662,7 @@ fn shade_with<S: EventSink>(
             LightConst::Point(rel) => {
                 let mut to = [0; 3];
                 for k in 0..3 {
-                    let dd = counted(
-                        &u.shade_pos,
+                    let dd = cn.shade_pos.count(
                         mul_at(
                             o.map(|o| &o.light_mul),
                             h.depth,
@@ -622,19 +674,19 @@ fn shade_with<S: EventSink>(
                         sink,
                     );
                     let ps = o.map(|o| &o.light_sub);
-                    to[k] = counted(&u.shade_pos, add_at(ps, rel[k], dd, &pf, true), sink);
+                    to[k] = cn.shade_pos.count(add_at(ps, rel[k], dd, &pf, true), sink);
                 }
-                match normalise(to, o, u, sink) {
+                match normalise(to, o, u, cn, sink) {
                     Some(l) => l,
                     None => continue,
                 }
             }
         };
-        let ndl = dot(n, l, o, u, sink);
+        let ndl = dot(n, l, o, u, cn, sink);
         if ndl <= 0 {
             continue;
         }
-        add(&mut c, ob.kd[li], ndl, sink);
+        add(&mut c, ob.kd[li], ndl, cn, sink);
         if !ob.specular {
             continue;
         }
@@ -642,13 +694,10 @@ fn shade_with<S: EventSink>(
         let fr = nf.frac_bits as i32;
         let r = [0, 1, 2].map(|k| {
             let v = 2 * ndl * n[k] - (l[k] << fr);
-            counted(
-                &u.normal,
-                scaled_at(o.map(|o| &o.reflect), v, 2 * fr, &nf),
-                sink,
-            )
+            cn.normal
+                .count(scaled_at(o.map(|o| &o.reflect), v, 2 * fr, &nf), sink)
         });
-        let rv = dot(r, v, o, u, sink).clamp(0, one);
+        let rv = dot(r, v, o, u, cn, sink).clamp(0, one);
         if rv <= 0 {
             continue;
         }
@@ -658,20 +707,13 @@ fn shade_with<S: EventSink>(
         sink.lut(u.spec_log.id, rv, lg);
         let a = counted(
             &u.spec_log,
-            mul_at(
-                o.map(|o| &o.spec_mul),
-                lg,
-                &sl,
-                ob.shininess,
-                &sl,
-                &sl,
-            ),
+            mul_at(o.map(|o| &o.spec_mul), lg, &sl, ob.shininess, &sl, &sl),
             sink,
         );
         let (sp, st) = u.spec_exp2_unit.eval_raw(a);
-        u.normal.count(sp, st, sink);
+        cn.normal.count((sp, st), sink);
         sink.lut(u.normal.id, a, sp);
-        add(&mut c, ob.ks[li], sp.min(one), sink);
+        add(&mut c, ob.ks[li], sp.min(one), cn, sink);
     }
     c
 }
@@ -691,8 +733,17 @@ mod tests {
         Scene::parse(&src, name, std::path::Path::new(""), Some((size, size))).unwrap()
     }
 
-    /// The prepared shader ([`ShadeOps`]) gives the `arith` shader's colour and leaves the
-    /// same registry, on every shipped arch and on narrow shader words that round every way
+    /// A registry that gets every word one by one (not a tallying sink).
+    struct OneByOne<'a>(&'a mut DatapathRegistry);
+
+    impl EventSink for OneByOne<'_> {
+        fn record(&mut self, dp: vv_fixed::DpId, raw: i128, st: Status, mode: vv_fixed::Overflow) {
+            self.0.record(dp, raw, st, mode);
+        }
+    }
+
+    /// The prepared shader ([`ShadeOps`], its words batched per datapath) gives the `arith`
+    /// shader's colour and leaves the same registry as that shader recording each word, on every shipped arch and on narrow shader words that round every way
     /// and saturate or wrap, for hits all over the screen and at any depth (quadrics with a
     /// point light and specular highlights, free forms with perturbation terms).
     #[test]
@@ -742,7 +793,8 @@ mod tests {
                             depth: ((z >> 40) as i128 * 977) % (dmax + 1),
                         };
                         let a = shade(&sa, &oa, h, &fast, &mut ra);
-                        let b = shade(&sb, &ob, h, &slow, &mut rb);
+                        // The arith shader, each word recorded as it comes (not batched).
+                        let b = shade(&sb, &ob, h, &slow, &mut OneByOne(&mut rb));
                         assert_eq!(a, b, "{h:?}");
                         shaded += 1;
                     }
