@@ -89,10 +89,12 @@ pub struct Entry {
 
 impl Entry {
     /// Quadrics carried for this object (1 + perturbations; 0 once known inside).
+    #[inline]
     pub fn quadric_count(&self) -> usize {
         self.len as usize
     }
 
+    #[inline]
     fn range(&self) -> std::ops::Range<usize> {
         self.start as usize..(self.start + self.len) as usize
     }
@@ -129,6 +131,7 @@ impl PartialEq for Node {
 
 impl Node {
     /// An empty node (no objects) at the given box.
+    #[inline]
     pub fn new(x0: u32, y0: u32, size: u32, z0: u64, z1: u64) -> Node {
         Node {
             x0,
@@ -141,6 +144,7 @@ impl Node {
     }
 
     /// Appends object `id` to the mask with its quadrics `q`.
+    #[inline]
     pub fn push_object(&mut self, id: usize, inside: bool, outside: bool, q: &[FxQuadric]) {
         let start = self.quads.len() as u32;
         self.quads.extend_from_slice(q);
@@ -154,6 +158,7 @@ impl Node {
     }
 
     /// The quadrics the node carries for its entry `e`.
+    #[inline]
     pub fn quadrics(&self, e: &Entry) -> &[FxQuadric] {
         &self.quads[e.range()]
     }
@@ -168,18 +173,21 @@ impl Node {
     }
 
     /// Whether the evaluator has anything to test (some object not known inside).
+    #[inline]
     pub fn needs_test(&self) -> bool {
         self.objs.iter().any(|e| !e.inside)
     }
 
     /// Words of the node on a link or in the node stack: a 4-word header (square, depth
     /// range, tag), one word per object of the mask, ten per quadric carried (A, b, c).
+    #[inline]
     pub fn words(&self) -> u32 {
         let q: usize = self.objs.iter().map(Entry::quadric_count).sum();
         (4 + self.objs.len() + 10 * q).min(u32::MAX as usize) as u32
     }
 
     /// Quadric bounds one test of this node costs (the evaluator's work).
+    #[inline]
     pub fn test_cost(&self) -> u64 {
         self.objs
             .iter()
@@ -203,11 +211,13 @@ pub struct NodePool {
 
 impl NodePool {
     /// A node with no objects (its buffers from an earlier node when there is one).
+    #[inline]
     pub fn take(&mut self) -> Node {
         self.free.pop().unwrap_or_default()
     }
 
     /// Gives `n`'s buffers back for a later [`NodePool::take`].
+    #[inline]
     pub fn give(&mut self, mut n: Node) {
         n.objs.clear();
         n.quads.clear();
@@ -215,6 +225,7 @@ impl NodePool {
     }
 
     /// Nodes waiting to be reused.
+    #[inline]
     pub fn spare(&self) -> usize {
         self.free.len()
     }
@@ -239,24 +250,29 @@ impl Media {
     }
 
     /// Adds object `id` (below 64).
+    #[inline]
     pub fn insert(&mut self, id: usize) {
         assert!(id < 64, "object {id} beyond the object mask");
         self.0 |= 1 << id;
     }
 
+    #[inline]
     pub fn contains(&self, id: usize) -> bool {
         id < 64 && self.0 >> id & 1 == 1
     }
 
+    #[inline]
     pub fn len(&self) -> usize {
         self.0.count_ones() as usize
     }
 
+    #[inline]
     pub fn is_empty(&self) -> bool {
         self.0 == 0
     }
 
     /// The object ids, ascending.
+    #[inline]
     pub fn iter(&self) -> impl Iterator<Item = usize> {
         let mut m = self.0;
         std::iter::from_fn(move || {
@@ -299,12 +315,14 @@ pub enum Leaf {
 }
 
 impl Leaf {
+    #[inline]
     pub fn pixel(&self) -> usize {
         match *self {
             Leaf::Segment { pixel, .. } | Leaf::Hit { pixel, .. } => pixel,
         }
     }
 
+    #[inline]
     pub fn xy(&self) -> (u32, u32) {
         match *self {
             Leaf::Segment { x, y, .. } | Leaf::Hit { x, y, .. } => (x, y),
@@ -489,6 +507,7 @@ impl<'a> Setup<'a> {
         })
     }
 
+    #[inline]
     pub fn pixels(&self) -> usize {
         (self.width * self.height) as usize
     }
@@ -499,6 +518,7 @@ impl<'a> Setup<'a> {
     }
 
     /// Objects the setup unit's view-volume test drops (all false when setup culling is off).
+    #[inline]
     pub fn setup_culled(&self) -> &[bool] {
         &self.culled
     }
