@@ -600,6 +600,7 @@ impl<'a> Setup<'a> {
 
     /// The factors fᵢ·w⁴ of object `id` over a node with w⁴ in `w4` (None: `WMode::Centre`,
     /// the constants at each perturbation's centre), into `out`; returns how many.
+    #[inline(always)]
     fn factors<S: EventSink>(
         &self,
         id: usize,

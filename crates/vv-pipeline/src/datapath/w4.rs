@@ -376,7 +376,7 @@ pub fn w4_range<S: EventSink>(
 }
 
 /// 1/g⁴ for g = raw·2^scale > 0, as a `w4` mantissa rounded up or down.
-#[inline]
+#[inline(always)]
 fn inv4<S: EventSink>(raw: i128, scale: i32, up: bool, u: &Units, sink: &mut S) -> Mant {
     let dp = &u.w4;
     let p = dp.fmt.frac_bits as u32;
