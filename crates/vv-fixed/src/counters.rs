@@ -59,6 +59,7 @@ impl DpCounters {
     }
 
     /// Adds another set of counts (e.g. from a worker thread).
+    #[inline]
     pub fn merge(&mut self, o: &DpCounters) {
         self.ops += o.ops;
         self.overflows += o.overflows;
@@ -126,6 +127,7 @@ impl DpRange {
     }
 
     /// The range of the union of both sets of results.
+    #[inline]
     pub fn merge(&mut self, o: &DpRange) {
         self.max_abs_raw = self.max_abs_raw.max(o.max_abs_raw);
         self.min_nonzero_m1 = self.min_nonzero_m1.min(o.min_nonzero_m1);
@@ -235,6 +237,7 @@ impl Tally {
     }
 
     /// The counters these results add on a datapath whose overflow mode is `mode`.
+    #[inline]
     pub fn counters(&self, mode: Overflow) -> DpCounters {
         let (saturations, wraps) = match mode {
             Overflow::Saturate => (self.overflows, 0),

@@ -215,6 +215,7 @@ impl QFormat {
     ///
     /// NaN is an error. ±∞ saturates under `Saturate` (flagged as overflow)
     /// and is an error under `Wrap`, where it has no modular value.
+    #[inline]
     pub fn from_f64(&self, x: f64) -> Result<(i128, crate::Status), crate::FxError> {
         if x.is_nan() {
             return Err(crate::FxError::NaN);
