@@ -16,7 +16,7 @@
 
 use crate::arith::Status;
 use crate::counters::Tally;
-use crate::format::{Overflow, QFormat, Rounding};
+use crate::format::{Overflow, QFormat};
 
 /// `v · 2^(−frac)` rounded into `out` on `i64` values, for a shift of 0..=62 bits right
 /// (see the module documentation).
@@ -51,13 +51,7 @@ impl Round {
             (0, (u64::MAX >> (64 - t)) as i64)
         };
         let rs = d as u32;
-        let half = if rs > 0 { 1u64 << (rs - 1) } else { 0 };
-        let (bias, odd) = match out.rounding {
-            _ if rs == 0 => (0, 0),
-            Rounding::Truncate => (0, 0),
-            Rounding::HalfUp => (half, 0),
-            Rounding::HalfEven => (half - 1, 1),
-        };
+        let (bias, odd) = crate::prep::rounding_bias(rs, out.rounding);
         Some(Round {
             rs,
             low: (1u64 << rs) - 1,
@@ -240,6 +234,7 @@ impl Words {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::format::Rounding;
     use crate::prep::Requant;
     use proptest::prelude::*;
 

@@ -61,6 +61,19 @@ pub struct Requant {
     overflow: Overflow,
 }
 
+/// The rounding mode of a right shift by `rs` resolved into the `bias` and odd-bit mask of
+/// `q = (v >> rs) + ((rem + bias + ((v >> rs) & odd)) >> rs)` (module comment): shared by
+/// [`Requant`] and [`crate::kern::Round`], so both round alike by construction.
+pub(crate) fn rounding_bias(rs: u32, rounding: Rounding) -> (u64, u64) {
+    let half = if rs > 0 { 1u64 << (rs - 1) } else { 0 };
+    match rounding {
+        _ if rs == 0 => (0, 0),
+        Rounding::Truncate => (0, 0),
+        Rounding::HalfUp => (half, 0),
+        Rounding::HalfEven => (half - 1, 1),
+    }
+}
+
 impl Requant {
     /// Prepares `v · 2^(−frac)` into `out` (`frac` as the arithmetic computes it: a
     /// format's clamped fraction, plus or minus a clamped shift).
@@ -88,13 +101,7 @@ impl Requant {
             Shift::Right(n) => n,
             _ => 0,
         };
-        let half = if rs > 0 { 1u64 << (rs - 1) } else { 0 };
-        let (bias, odd) = match out.rounding {
-            _ if rs == 0 => (0, 0),
-            Rounding::Truncate => (0, 0),
-            Rounding::HalfUp => (half, 0),
-            Rounding::HalfEven => (half - 1, 1),
-        };
+        let (bias, odd) = crate::prep::rounding_bias(rs, out.rounding);
         Requant {
             out: *out,
             frac,
